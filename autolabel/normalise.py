@@ -1,0 +1,55 @@
+"""Body frame: centroid removed, heading removed, scaled into the sensor box (the paper's normalisation)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def detect_vertical(points: np.ndarray) -> int:
+    """Index of the vertical axis: the one along which the point cloud is tallest in a frame."""
+    centred = points - np.nanmean(points, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)
+    return int(np.nanargmax(spread))
+
+
+def centroids(points: np.ndarray) -> np.ndarray:
+    """Centroid of the valid points of every frame `[F, 3]`; NaN for an empty frame."""
+    valid = ~np.isnan(points[..., 0])
+    count = valid.sum(axis=1)
+    total = np.where(valid[..., None], points, 0.0).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return total / count[:, None]
+
+
+def rotation(vertical: int, heading: float) -> np.ndarray:
+    """World-to-body rotation `W` (body = world @ W): body axes are forward, left, up.
+
+    `heading` (radians) is the direction of forward in the horizontal plane, counted from
+    world axis (vertical+1) % 3 towards (vertical+2) % 3, so that body-frame points turn by
+    -heading whichever axis is vertical.
+    """
+    h1, h2 = (vertical + 1) % 3, (vertical + 2) % 3
+    forward = np.zeros(3)
+    forward[h1], forward[h2] = np.cos(heading), np.sin(heading)
+    up = np.zeros(3)
+    up[vertical] = 1.0
+    left = np.cross(up, forward)
+    return np.stack([forward, left, up], axis=1)
+
+
+def principal_heading(body_points: np.ndarray) -> float:
+    """Angle in the body's horizontal plane of the point cloud's major axis (mod pi)."""
+    xy = body_points[..., :2].reshape(-1, 2)
+    xy = xy[~np.isnan(xy[:, 0])]
+    xy = xy - xy.mean(axis=0)
+    values, vectors = np.linalg.eigh(xy.T @ xy)
+    major = vectors[:, np.argmax(values)]
+    return float(np.arctan2(major[1], major[0]))
+
+
+def box(body_points: np.ndarray, quantile: float) -> tuple[np.ndarray, np.ndarray]:
+    """Robust per-axis extent `(lo, hi)` of body-frame points: the quantile and 1-quantile."""
+    flat = body_points.reshape(-1, 3)
+    flat = flat[~np.isnan(flat[:, 0])]
+    lo, hi = np.quantile(flat, [quantile, 1.0 - quantile], axis=0)
+    return lo, np.maximum(hi, lo + 1.0)
