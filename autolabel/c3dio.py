@@ -1,0 +1,262 @@
+"""C3D files through the `c3d` package.
+
+`c3d.Reader` parses the header and the parameters of Intel, DEC and MIPS files. The frame block
+is decoded here with numpy in one piece rather than with `Reader.read_frames`: that iterator works
+frame by frame in Python, and it casts the float residual word to int32, so files whose residual
+word is a huge float (Biogesta Saga-3RT, `sample_30/*.c3d`) would read as entirely invalid.
+
+Writing keeps everything of the source file but the point data: `c3d.Writer` writes the header
+and parameters, and the data block is prepared here (points, then the source's raw analog words).
+"""
+from __future__ import annotations
+
+import copy
+import io
+import re
+import struct
+import warnings
+
+import c3d
+import numpy as np
+from c3d.c3d import DEC_to_IEEE_BYTES
+
+from autolabel.trial import Trial, TrialError
+
+MODEL_OUTPUTS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS")
+TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+
+
+class _Reader(c3d.Reader):
+    """A `c3d.Reader` that trusts the header's analog samples per frame.
+
+    `sample_11/evart.c3d` gives ANALOG:RATE 1000 Hz at 60 Hz (16.7 samples per frame) while its
+    header and data block hold 17 samples per frame; `c3d.Reader` refuses the mismatch.
+    """
+
+    @property
+    def analog_rate(self):
+        rate = super().analog_rate
+        if self.point_rate and rate / self.point_rate != self.header.analog_per_frame:
+            return self.header.analog_per_frame * self.point_rate
+        return rate
+
+
+def _unique_parameters(data: bytes) -> bytes:
+    """`data` with each repeated parameter of a group reduced to its last copy.
+
+    Vicon Plug-in Gait files (`btk-pig/*.c3d`) repeat the PROCESSING parameters (BODYMASS, ...)
+    once per processing run, and `c3d.Reader` refuses a repeated name. An earlier copy is hidden
+    by extending the offset of the record before it over it; the last copy is the current one
+    (ezc3d reads it so too).
+    """
+    start = (data[0] - 1) * 512
+    order = ">" if data[start + 3] == c3d.PROCESSOR_MIPS else "<"
+    end = start + 512 * data[start + 2]
+    records, pos = [], start + 4  # (start, offset field, key, next start)
+    while pos + 4 <= end:
+        size, group = struct.unpack_from("bb", data, pos)
+        if size == 0 or group == 0:
+            break
+        field = pos + 2 + abs(size)
+        (offset,) = struct.unpack_from(order + "h", data, field)
+        key = (group, data[pos + 2 : field].upper()) if group > 0 else None
+        records.append((pos, field, key, field + offset))
+        if offset <= 0:
+            break
+        pos = field + offset
+    last = {key: i for i, (_, _, key, _) in enumerate(records) if key}
+    out, kept = bytearray(data), None
+    for i, (pos, field, key, following) in enumerate(records):
+        if key and last[key] != i and kept is not None:
+            kept_field = records[kept][1]
+            (offset,) = struct.unpack_from(order + "h", out, kept_field)
+            struct.pack_into(order + "h", out, kept_field, offset + following - pos)
+        else:
+            kept = i
+    return bytes(out)
+
+
+def _open(data: bytes) -> _Reader:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # c3d warns about every missing optional parameter
+        return _Reader(io.BytesIO(_unique_parameters(data)))
+
+
+def _strings(reader: c3d.Reader, key: str) -> list[str]:
+    """A string-array parameter with its continuations (LABELS2, ...), as stripped strings."""
+    values, n = [], 1
+    while (param := reader.get(key + (str(n) if n > 1 else ""))) is not None:
+        values += [s.replace("\x00", " ").strip() for s in np.ravel(param.string_array)]
+        n += 1
+    return values
+
+
+def _to_mm(reader: c3d.Reader, name: str) -> float:
+    units = _strings(reader, "POINT:UNITS")
+    unit = units[0].lower() if units and units[0] else "mm"
+    if unit not in TO_MM:
+        raise TrialError(f"{name}: unknown POINT:UNITS {unit!r}")
+    return TO_MM[unit]
+
+
+def _frame_block(reader: c3d.Reader, data: bytes, name: str) -> np.ndarray:
+    """The data block as float32 `[frames, words]`: per point x, y, z, residual word; then analog."""
+    is_float = reader.point_scale < 0
+    frames = int(reader.frame_count)
+    width = 4 * int(reader.point_used) + int(reader.analog_used) * int(reader.analog_per_frame)
+    size = 4 if is_float else 2
+    start = (int(reader.header.data_block) - 1) * 512
+    raw = data[start : start + frames * width * size]
+    if frames <= 0 or len(raw) < frames * width * size:
+        held = len(raw) // (width * size) if width else 0
+        raise TrialError(f"{name}: the data block holds {held} of {frames} frames (file truncated?)")
+    if is_float and reader.proc_type == "DEC":
+        words = DEC_to_IEEE_BYTES(raw)
+    else:
+        order = ">" if reader.proc_type == "MIPS" else "<"
+        words = np.frombuffer(raw, order + ("f4" if is_float else "i2")).astype(np.float32)
+    return words.reshape(frames, width)
+
+
+def read_c3d(name: str, data: bytes) -> Trial:
+    """Markers of a C3D file in mm; model outputs (POINT:ANGLES, FORCES, ...) are left out."""
+    if len(data) < 512 or data[1] != 0x50:
+        raise TrialError(f"{name}: not a C3D file (no C3D header)")
+    reader = _open(data)
+    n_points = int(reader.point_used)
+    if n_points == 0:
+        raise TrialError(f"{name}: holds no 3D points")
+    labels = _strings(reader, "POINT:LABELS")
+    if len(labels) < n_points:
+        raise TrialError(f"{name}: POINT:LABELS names {len(labels)} of {n_points} points")
+    words = _frame_block(reader, data, name)[:, : 4 * n_points].reshape(-1, n_points, 4)
+    scale = 1.0 if reader.point_scale < 0 else float(reader.point_scale)
+    points = words[..., :3].astype(np.float64) * (scale * _to_mm(reader, name))
+    # Invalid: a negative residual word, or the all-zero position some writers give gaps.
+    invalid = np.signbit(words[..., 3]) | (words[..., :3] == 0).all(axis=2)
+    points[invalid | ~np.isfinite(points).all(axis=2)] = np.nan
+    outputs = {label for key in MODEL_OUTPUTS for label in _strings(reader, "POINT:" + key)}
+    keep = [i for i, label in enumerate(labels[:n_points]) if label not in outputs]
+    subjects = _strings(reader, "SUBJECTS:NAMES")
+    return Trial(
+        labels=[labels[i] for i in keep],
+        points=points[:, keep],
+        rate=float(reader.point_rate),
+        first_frame=int(reader.first_frame),
+        name=name,
+        subject=subjects[0] if subjects and subjects[0] else None,
+        source=bytes(data),
+    )
+
+
+def _intel_bytes(param: c3d.Param, processor: str) -> bytes:
+    """The value bytes of `param` in Intel order (`c3d.Writer` writes Intel files)."""
+    size = abs(param.bytes_per_element)
+    if processor == "DEC" and size == 4:
+        return DEC_to_IEEE_BYTES(param.bytes).tobytes()
+    if processor == "MIPS" and size in (2, 4):
+        return np.frombuffer(param.bytes, f">u{size}").astype(f"<u{size}").tobytes()
+    return param.bytes
+
+
+def _set_strings(group, key: str, values: list[str], desc: str) -> None:
+    """Store `values` as string array KEY (KEY2, ... past 255 entries), wide enough for all."""
+    for old in [k for k in group.param_keys() if re.fullmatch(key + r"\d*", k)]:
+        group.remove_param(old)
+    encoded = [v.encode() for v in values]
+    width = max([1] + [len(e) for e in encoded])
+    for n, at in enumerate(range(0, len(encoded), 255), 1):
+        chunk = encoded[at : at + 255]
+        group.add_param(
+            key + (str(n) if n > 1 else ""),
+            desc=desc,
+            bytes_per_element=-1,
+            dimensions=[width, len(chunk)],
+            bytes=b"".join(e.ljust(width) for e in chunk),
+        )
+
+
+class _BlockWriter(c3d.Writer):
+    """A `c3d.Writer` that writes a prepared float32 data block.
+
+    `Writer.write` keeps the parameters and header consistent (POINT:USED, FRAMES, DATA_START,
+    the TRIAL frame range); its own frame loop would rescale analog samples through ANALOG:SCALE
+    (NaN for channels with scale 0, as in `sample_03/gait-pig.c3d`) one frame at a time.
+    """
+
+    def __init__(self, block: np.ndarray, n_points: int, n_channels: int, rate: float):
+        super().__init__(point_rate=rate)
+        self._block = block
+        per_frame = (block.shape[1] - 4 * n_points) // max(n_channels, 1)
+        # write() takes only the sizes from the frames: points, [channels, samples], frame count.
+        self._frames = [(np.empty((n_points, 5)), np.empty((n_channels, per_frame)))] * len(block)
+
+    def copy_source(self, reader: c3d.Reader) -> None:
+        """Take the header and every parameter of `reader`, in Intel byte order."""
+        self._header = copy.deepcopy(reader.header)
+        self._header.parameter_block = 2
+        if reader.proc_type != "INTEL":
+            events = list(self._header.events)
+            self._header.event_count, self._header.event_block = 0, b""
+            if events:
+                self._header.encode_events(events)
+        self.remove_group("ANALOG")  # the empty one Writer() made
+        for group_id, group in reader.group_listed():
+            new = self.add_group(group_id, group.name, group.desc)
+            for key, param in group.param_items():
+                new.add_param(
+                    key,
+                    desc=param.desc,
+                    bytes_per_element=param.bytes_per_element,
+                    dimensions=list(param.dimensions),
+                    bytes=_intel_bytes(param, reader.proc_type),
+                )
+        rate = np.float32(reader.analog_rate)  # consistent with the header (evart.c3d)
+        self.analog_group.set("RATE", "Analog samples per second", 4, "<f", rate)
+
+    def _write_frames(self, handle):
+        handle.write(self._block.astype("<f4").tobytes())
+        self._pad_block(handle)
+
+
+def c3d_bytes(trial: Trial) -> bytes:
+    """A float C3D of the trial's points; everything else comes from `trial.source` if any."""
+    frames, n_points = trial.points.shape[:2]
+    if any(len(label.encode()) > 255 for label in trial.labels):
+        raise TrialError(f"{trial.name}: a label is longer than the 255 bytes C3D allows")
+    reader = _open(trial.source) if trial.source is not None else None
+    analog = np.zeros((frames, 0), np.float32)
+    to_mm, scale, descriptions = 1.0, -1.0, {}
+    if reader is not None:
+        block = _frame_block(reader, trial.source, trial.name)
+        if len(block) != frames:
+            raise TrialError(f"{trial.name}: {frames} frames but its source has {len(block)}")
+        analog = block[:, 4 * int(reader.point_used) :]
+        if reader.point_scale >= 0 and reader.analog_format_unsigned:
+            analog = np.where(analog < 0, analog + 65536, analog)
+        to_mm = _to_mm(reader, trial.name)
+        scale = -abs(float(reader.point_scale)) or -1.0
+        descriptions = dict(zip(_strings(reader, "POINT:LABELS"), _strings(reader, "POINT:DESCRIPTIONS")))
+    valid = np.isfinite(trial.points).all(axis=2)
+    filled = trial.filled if trial.filled is not None else np.zeros(valid.shape, bool)
+    points = np.zeros((frames, n_points, 4), np.float32)
+    points[valid, :3] = trial.points[valid] / to_mm
+    # Residual word: 1 for a measured sample, 0 for a computed one, -1 for none.
+    points[..., 3] = np.where(valid, np.where(filled, 0.0, 1.0), -1.0)
+    block = np.concatenate([points.reshape(frames, -1), analog], axis=1)
+
+    n_channels = int(reader.analog_used) if reader is not None else 0
+    writer = _BlockWriter(block, n_points, n_channels, trial.rate)
+    if reader is not None:
+        writer.copy_source(reader)
+    group = writer.point_group
+    _set_strings(group, "LABELS", trial.labels, "Point labels")
+    _set_strings(group, "DESCRIPTIONS", [descriptions.get(l, "") for l in trial.labels], "Point descriptions")
+    group.set("SCALE", "Point data scaling factor", 4, "<f", np.float32(scale))
+    writer.header.scale_factor = np.float32(scale)
+    writer.set_start_frame(trial.first_frame)
+    out = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        writer.write(out)
+    return out.getvalue()

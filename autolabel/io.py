@@ -1,0 +1,57 @@
+"""Reading and writing trials: C3D (`autolabel.c3dio`) and OpenSim TRC (`autolabel.trc`)."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from autolabel.c3dio import c3d_bytes, read_c3d
+from autolabel.trc import read_trc, trc_bytes
+from autolabel.trial import Trial, TrialError
+
+
+def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str] | None = None) -> Trial:
+    """Read a .c3d or .trc trial from the file `name`, or from `data` (then `name` only names it).
+
+    Positions are in mm, NaN where invalid. Without `markers` every marker is returned (C3D model
+    outputs left out); with `markers`, exactly those labels in that order. Anything unreadable
+    raises TrialError naming the file.
+    """
+    path = Path(name)
+    suffix = path.suffix.lower()
+    if suffix not in (".c3d", ".trc"):
+        raise TrialError(f"{path.name}: unknown format {path.suffix!r} (expected .c3d or .trc)")
+    try:
+        if data is None:
+            data = path.read_bytes()
+        trial = (read_c3d if suffix == ".c3d" else read_trc)(path.name, data)
+    except TrialError:
+        raise
+    except Exception as error:  # c3d, struct, numpy and OS errors alike: the file is unusable
+        raise TrialError(f"{path.name}: unreadable {suffix[1:].upper()} file ({type(error).__name__}: {error})") from error
+    if markers is not None:
+        trial = dataclasses.replace(trial, labels=list(markers), points=trial.marker_points(markers))
+    return trial
+
+
+def trial_bytes(trial: Trial, fmt: str) -> bytes:
+    """The trial as a file's bytes: `fmt` "c3d" (float, keeping all else of `trial.source`) or "trc"."""
+    frames, n_points = trial.points.shape[:2]
+    if trial.points.shape != (frames, len(trial.labels), 3):
+        raise TrialError(f"{trial.name}: points of shape {trial.points.shape} for {len(trial.labels)} labels")
+    if trial.filled is not None and np.shape(trial.filled) != (frames, n_points):
+        raise TrialError(f"{trial.name}: filled of shape {np.shape(trial.filled)} for {frames} frames, {n_points} points")
+    if fmt == "c3d":
+        return c3d_bytes(trial)
+    if fmt == "trc":
+        return trc_bytes(trial, Path(trial.name or "trial").with_suffix(".trc").name)
+    raise ValueError(f"unknown format {fmt!r} (expected 'c3d' or 'trc')")
+
+
+def write_trial(path: str | Path, trial: Trial) -> None:
+    """Write the trial to `path`: TRC for a .trc suffix, C3D otherwise."""
+    path = Path(path)
+    is_trc = path.suffix.lower() == ".trc"
+    trial = dataclasses.replace(trial, name=path.name) if is_trc else trial
+    path.write_bytes(trial_bytes(trial, "trc" if is_trc else "c3d"))

@@ -1,0 +1,64 @@
+"""OpenSim TRC marker files: tab-separated text, five header lines, then one row per frame."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from autolabel.c3dio import TO_MM
+from autolabel.trial import Trial, TrialError
+
+EXTRA = re.compile(r"\*\d+")  # points assigned to no marker: `*0`, `*1`, ...
+
+
+def _cells(line: str) -> list[str]:
+    return [cell.strip() for cell in line.split("\t")]
+
+
+def read_trc(name: str, data: bytes) -> Trial:
+    """Markers of a TRC file in mm; blank cells (gaps) become NaN."""
+    lines = data.decode("utf-8", errors="replace").splitlines()
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise TrialError(f"{name}: not a TRC file (no PathFileType header line)")
+    header = dict(zip(_cells(lines[1]), _cells(lines[2])))
+    if "DataRate" not in header or "Units" not in header:
+        raise TrialError(f"{name}: the TRC header lacks DataRate or Units")
+    unit = header["Units"].lower()
+    if unit not in TO_MM:
+        raise TrialError(f"{name}: unknown TRC Units {header['Units']!r}")
+    labels = _cells(lines[3])[2::3]
+    while labels and not labels[-1]:
+        labels.pop()
+    width = 2 + 3 * len(labels)
+    rows = [(line.split("\t") + [""] * width)[:width] for line in lines[5:] if line.strip()]
+    if not labels or not rows:
+        raise TrialError(f"{name}: the TRC file holds no markers or no frames")
+    table = np.array([[cell if cell.strip() else "nan" for cell in row] for row in rows], dtype=float)
+    return Trial(
+        labels=labels,
+        points=table[:, 2:].reshape(len(rows), len(labels), 3) * TO_MM[unit],
+        rate=float(header["DataRate"]),
+        first_frame=int(table[0, 0]),
+        name=name,
+    )
+
+
+def trc_bytes(trial: Trial, name: str) -> bytes:
+    """A TRC file (mm) of the labelled markers, without the `*N` extras; gaps are left blank."""
+    keep = [i for i, label in enumerate(trial.labels) if not EXTRA.fullmatch(label)]
+    labels = [trial.labels[i] for i in keep]
+    frames, n = trial.n_frames, len(labels)
+    rate = f"{trial.rate:g}"
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{name}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"{rate}\t{rate}\t{frames}\t{n}\tmm\t{rate}\t{trial.first_frame}\t{frames}",
+        "Frame#\tTime\t" + "\t\t\t".join(labels) + "\t\t",
+        "\t\t" + "".join(f"X{i}\tY{i}\tZ{i}\t" for i in range(1, n + 1)),
+        "",
+    ]
+    values = trial.points[:, keep].reshape(frames, 3 * n)
+    for frame, row in zip(range(trial.first_frame, trial.first_frame + frames), values):
+        cells = ["" if np.isnan(v) else f"{v:.6f}" for v in row]
+        lines.append(f"{frame}\t{(frame - 1) / trial.rate:.6f}\t" + "\t".join(cells) + "\t")
+    return ("\n".join(lines) + "\n").encode()
