@@ -59,8 +59,8 @@ class Labeller:
         ghost_rate: float = 0.5,
         box_quantile: float = 0.01,
         max_acceleration: float = 300.0,
-        reach: float = 100.0,
-        reject_cost: float = 0.5,
+        reach: float = 200.0,
+        reject_cost: float = 0.7,
         max_gap: float = 0.2,
         seed: int = 0,
     ):
@@ -282,7 +282,7 @@ class Labeller:
         motion = np.diff(estimates, axis=0, append=estimates[-1:])
         guess = np.take_along_axis(motion, np.maximum(nearest, 0)[..., None], axis=1)
         step(0.2, "tracking")
-        fragment = tracking.link(points, guess, gate, 2 * gate)
+        fragment = tracking.link(points, guess, gate, 2 * gate, 2 * self.noise)
         costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         span = tracking.spans(fragment)
         counts = valid.sum(axis=1)

@@ -25,14 +25,14 @@ def _distances(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
     return d
 
 
-def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float) -> np.ndarray:
+def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float, margin: float) -> np.ndarray:
     """Join points frame to frame into fragments; returns the fragment id of every slot `[F, N]`.
 
     Each fragment predicts its next position from its own motion (its last displacement),
     or, when it has just begun, from `guess` (a per-slot displacement per frame taken from the
-    network's estimates). Links are an optimal assignment within the gate; a link that another
-    point or fragment could nearly as well have taken is not made, so fragments end rather
-    than swap. `gate` and `guess_gate` are in mm.
+    network's estimates). Links are an optimal assignment within the gate; a link is not made
+    when another point or fragment lies within twice its distance plus `margin`, so fragments
+    end rather than swap. Distances are in mm.
     """
     n_frames = len(points)
     valid = ~np.isnan(points[..., 0])
@@ -54,9 +54,9 @@ def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float) 
             dist = d[rows, cols]
             keep = dist < gates[rows]
             if d.shape[1] > 1:
-                keep &= np.partition(d, 1, axis=1)[rows, 1] > dist + gates[rows] / 2
+                keep &= np.partition(d, 1, axis=1)[rows, 1] > 2 * dist + margin
             if d.shape[0] > 1:
-                keep &= np.partition(d, 1, axis=0)[1, cols] > dist + gates[rows] / 2
+                keep &= np.partition(d, 1, axis=0)[1, cols] > 2 * dist + margin
             rows, cols = rows[keep], cols[keep]
             new[cols] = ids[rows]
             new_vel[cols] = q[cols] - pos[rows]
