@@ -126,12 +126,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     heading = None if args.heading == "random" else float(args.heading)
     params = _params(args)
     model = _fit(args.train, params)
-    train_subjects = {_subject(read_trial(p)) for p in args.train}
+    train_subjects = {_subject(read_trial(p), p) for p in args.train}
     rows, totals = [], {"samples": 0, "correct": 0.0, "wrong": 0.0, "missing": 0.0}
     for i, path in enumerate(args.test):
         trial = read_trial(path)
-        if _subject(trial) in train_subjects:
-            print(f"warning: {trial.name} is of a training subject ({_subject(trial)})", file=sys.stderr)
+        if _subject(trial, path) in train_subjects:
+            print(f"warning: {path} is of a training subject ({_subject(trial, path)})", file=sys.stderr)
         markers = [m for m in model.markers_ if m in trial.labels]
         capture, truth = simulate_capture(trial, markers, occlusion_rate=args.occlusion_rate,
                                           occlusion_max=args.occlusion_max, ghost_rate=args.ghost_rate,
@@ -149,5 +149,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _subject(trial) -> str:
-    return trial.subject or Path(trial.name).parent.name or trial.name
+def _subject(trial, path: str) -> str:
+    """The trial's subject: its SUBJECTS:NAMES, or else the folder it lies in."""
+    return trial.subject or Path(path).resolve().parent.name
