@@ -41,33 +41,41 @@ class _Reader(c3d.Reader):
         return rate
 
 
-def _unique_parameters(data: bytes) -> bytes:
-    """`data` with each repeated parameter of a group reduced to its last copy.
+def _records(data: bytes) -> tuple[str, list[tuple[int, int, int, str, int]]]:
+    """Byte order and records of the parameter section: (start, offset field, group, name, next).
 
-    Vicon Plug-in Gait files (`btk-pig/*.c3d`) repeat the PROCESSING parameters (BODYMASS, ...)
-    once per processing run, and `c3d.Reader` refuses a repeated name. An earlier copy is hidden
-    by extending the offset of the record before it over it; the last copy is the current one
-    (ezc3d reads it so too).
+    `group` is negative for a group record, as in the file; names keep their case.
     """
     start = (data[0] - 1) * 512
     order = ">" if data[start + 3] == c3d.PROCESSOR_MIPS else "<"
     end = start + 512 * data[start + 2]
-    records, pos = [], start + 4  # (start, offset field, key, next start)
+    records, pos = [], start + 4
     while pos + 4 <= end:
         size, group = struct.unpack_from("bb", data, pos)
         if size == 0 or group == 0:
             break
         field = pos + 2 + abs(size)
         (offset,) = struct.unpack_from(order + "h", data, field)
-        key = (group, data[pos + 2 : field].upper()) if group > 0 else None
-        records.append((pos, field, key, field + offset))
+        records.append((pos, field, group, data[pos + 2 : field].decode("latin-1"), field + offset))
         if offset <= 0:
             break
         pos = field + offset
-    last = {key: i for i, (_, _, key, _) in enumerate(records) if key}
+    return order, records
+
+
+def _unique_parameters(data: bytes) -> bytes:
+    """`data` with each repeated parameter of a group reduced to its last copy.
+
+    Vicon Plug-in Gait files (`btk-pig/*.c3d`) repeat the PROCESSING parameters (Bodymass, ...)
+    once per processing run, and `c3d.Reader` refuses a repeated name. An earlier copy is hidden
+    by extending the offset of the record before it over it; the last copy is the current one
+    (ezc3d reads it so too).
+    """
+    order, records = _records(data)
+    last = {(group, name.upper()): i for i, (_, _, group, name, _) in enumerate(records)}
     out, kept = bytearray(data), None
-    for i, (pos, field, key, following) in enumerate(records):
-        if key and last[key] != i and kept is not None:
+    for i, (pos, field, group, name, following) in enumerate(records):
+        if group > 0 and last[group, name.upper()] != i and kept is not None:
             kept_field = records[kept][1]
             (offset,) = struct.unpack_from(order + "h", out, kept_field)
             struct.pack_into(order + "h", out, kept_field, offset + following - pos)
@@ -118,8 +126,8 @@ def _frame_block(reader: c3d.Reader, data: bytes, name: str) -> np.ndarray:
     return words.reshape(frames, width)
 
 
-def read_c3d(name: str, data: bytes) -> Trial:
-    """Markers of a C3D file in mm; model outputs (POINT:ANGLES, FORCES, ...) are left out."""
+def read_c3d(name: str, data: bytes, with_outputs: bool = False) -> Trial:
+    """The points of a C3D file in mm; model outputs (POINT:ANGLES, FORCES, ...) only if asked."""
     if len(data) < 512 or data[1] != 0x50:
         raise TrialError(f"{name}: not a C3D file (no C3D header)")
     reader = _open(data)
@@ -135,7 +143,7 @@ def read_c3d(name: str, data: bytes) -> Trial:
     # Invalid: a negative residual word, or the all-zero position some writers give gaps.
     invalid = np.signbit(words[..., 3]) | (words[..., :3] == 0).all(axis=2)
     points[invalid | ~np.isfinite(points).all(axis=2)] = np.nan
-    outputs = {label for key in MODEL_OUTPUTS for label in _strings(reader, "POINT:" + key)}
+    outputs = set() if with_outputs else {s for key in MODEL_OUTPUTS for s in _strings(reader, "POINT:" + key)}
     keep = [i for i, label in enumerate(labels[:n_points]) if label not in outputs]
     subjects = _strings(reader, "SUBJECTS:NAMES")
     return Trial(
@@ -191,8 +199,12 @@ class _BlockWriter(c3d.Writer):
         # write() takes only the sizes from the frames: points, [channels, samples], frame count.
         self._frames = [(np.empty((n_points, 5)), np.empty((n_channels, per_frame)))] * len(block)
 
-    def copy_source(self, reader: c3d.Reader) -> None:
-        """Take the header and every parameter of `reader`, in Intel byte order."""
+    def copy_source(self, reader: c3d.Reader, data: bytes) -> None:
+        """Take the header and every parameter of `reader` (read from `data`), in Intel byte order.
+
+        `c3d` upper-cases parameter names; the file's own spelling (PROCESSING:Bodymass) is kept.
+        """
+        spelling = {(group, name.upper()): name for _, _, group, name, _ in _records(data)[1]}
         self._header = copy.deepcopy(reader.header)
         self._header.parameter_block = 2
         if reader.proc_type != "INTEL":
@@ -211,6 +223,7 @@ class _BlockWriter(c3d.Writer):
                     dimensions=list(param.dimensions),
                     bytes=_intel_bytes(param, reader.proc_type),
                 )
+                new.get(key).name = spelling.get((group_id, key), key)  # written; the key stays upper
         rate = np.float32(reader.analog_rate)  # consistent with the header (evart.c3d)
         self.analog_group.set("RATE", "Analog samples per second", 4, "<f", rate)
 
@@ -248,7 +261,7 @@ def c3d_bytes(trial: Trial) -> bytes:
     n_channels = int(reader.analog_used) if reader is not None else 0
     writer = _BlockWriter(block, n_points, n_channels, trial.rate)
     if reader is not None:
-        writer.copy_source(reader)
+        writer.copy_source(reader, trial.source)
     group = writer.point_group
     _set_strings(group, "LABELS", trial.labels, "Point labels")
     _set_strings(group, "DESCRIPTIONS", [descriptions.get(l, "") for l in trial.labels], "Point descriptions")

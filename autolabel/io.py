@@ -25,7 +25,10 @@ def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str
     try:
         if data is None:
             data = path.read_bytes()
-        trial = (read_c3d if suffix == ".c3d" else read_trc)(path.name, data)
+        if suffix == ".c3d":
+            trial = read_c3d(path.name, data, with_outputs=markers is not None)
+        else:
+            trial = read_trc(path.name, data)
     except TrialError:
         raise
     except Exception as error:  # c3d, struct, numpy and OS errors alike: the file is unusable
@@ -35,13 +38,17 @@ def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str
     return trial
 
 
-def trial_bytes(trial: Trial, fmt: str) -> bytes:
-    """The trial as a file's bytes: `fmt` "c3d" (float, keeping all else of `trial.source`) or "trc"."""
+def _check(trial: Trial) -> None:
     frames, n_points = trial.points.shape[:2]
     if trial.points.shape != (frames, len(trial.labels), 3):
         raise TrialError(f"{trial.name}: points of shape {trial.points.shape} for {len(trial.labels)} labels")
     if trial.filled is not None and np.shape(trial.filled) != (frames, n_points):
         raise TrialError(f"{trial.name}: filled of shape {np.shape(trial.filled)} for {frames} frames, {n_points} points")
+
+
+def trial_bytes(trial: Trial, fmt: str) -> bytes:
+    """The trial as a file's bytes: `fmt` "c3d" (float, keeping all else of `trial.source`) or "trc"."""
+    _check(trial)
     if fmt == "c3d":
         return c3d_bytes(trial)
     if fmt == "trc":
@@ -52,6 +59,8 @@ def trial_bytes(trial: Trial, fmt: str) -> bytes:
 def write_trial(path: str | Path, trial: Trial) -> None:
     """Write the trial to `path`: TRC for a .trc suffix, C3D otherwise."""
     path = Path(path)
-    is_trc = path.suffix.lower() == ".trc"
-    trial = dataclasses.replace(trial, name=path.name) if is_trc else trial
-    path.write_bytes(trial_bytes(trial, "trc" if is_trc else "c3d"))
+    if path.suffix.lower() == ".trc":
+        _check(trial)
+        path.write_bytes(trc_bytes(trial, path.name))
+    else:
+        path.write_bytes(trial_bytes(trial, "c3d"))
