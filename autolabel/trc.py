@@ -1,6 +1,7 @@
 """OpenSim TRC marker files: tab-separated text, five header lines, then one row per frame."""
 from __future__ import annotations
 
+import io
 import re
 
 import numpy as np
@@ -57,8 +58,8 @@ def trc_bytes(trial: Trial, name: str) -> bytes:
         "\t\t" + "".join(f"X{i}\tY{i}\tZ{i}\t" for i in range(1, n + 1)),
         "",
     ]
-    values = trial.points[:, keep].reshape(frames, 3 * n)
-    for frame, row in zip(range(trial.first_frame, trial.first_frame + frames), values):
-        cells = ["" if np.isnan(v) else f"{v:.6f}" for v in row]
-        lines.append(f"{frame}\t{(frame - 1) / trial.rate:.6f}\t" + "\t".join(cells) + "\t")
-    return ("\n".join(lines) + "\n").encode()
+    numbers = trial.first_frame + np.arange(frames)
+    table = np.column_stack([numbers, (numbers - 1) / trial.rate, trial.points[:, keep].reshape(frames, 3 * n)])
+    body = io.StringIO()
+    np.savetxt(body, table, fmt=["%d", "%.6f"] + ["%.6f"] * (3 * n), delimiter="\t")
+    return ("\n".join(lines) + "\n" + body.getvalue().replace("nan", "")).encode()
