@@ -278,11 +278,8 @@ class Labeller:
         estimates, heading = self.estimate(points, vertical)
         dt = 1.0 / trial.rate
         gate = self.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
-        nearest = tracking.nearest_estimates(points, estimates)
-        motion = np.diff(estimates, axis=0, append=estimates[-1:])
-        guess = np.take_along_axis(motion, np.maximum(nearest, 0)[..., None], axis=1)
         step(0.2, "tracking")
-        fragment = tracking.link(points, guess, gate, 2 * gate, 2 * self.noise)
+        fragment = tracking.link(points, tracking.motion_guess(points, estimates), gate, 2 * gate, 2 * self.noise)
         costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         span = tracking.spans(fragment)
         counts = valid.sum(axis=1)

@@ -10,13 +10,18 @@ from scipy.spatial.distance import cdist
 UNREACHABLE = 1e9
 
 
-def nearest_estimates(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
-    """For every point slot `[F, N]`, the marker whose estimate lies nearest (-1 for an absent point)."""
-    nearest = np.full(points.shape[:2], -1)
+def motion_guess(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
+    """Displacement to the next frame `[F, N, 3]` guessed for every point slot.
+
+    It is the motion of the network estimate nearest to the point: the estimates err by much
+    more than their frame-to-frame motion does, so a fragment that has just begun can still
+    predict where it goes next.
+    """
+    motion = np.diff(estimates, axis=0, append=estimates[-1:])
+    nearest = np.zeros(points.shape[:2], dtype=np.int64)
     for lo in range(0, len(points), 4096):
-        d = _distances(points[lo : lo + 4096], estimates[lo : lo + 4096])
-        nearest[lo : lo + 4096] = np.where(np.isnan(points[lo : lo + 4096, :, 0]), -1, d.argmin(axis=2))
-    return nearest
+        nearest[lo : lo + 4096] = _distances(points[lo : lo + 4096], estimates[lo : lo + 4096]).argmin(axis=2)
+    return np.take_along_axis(motion, nearest[..., None], axis=1)
 
 
 def _distances(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
@@ -31,8 +36,9 @@ def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float, 
     Each fragment predicts its next position from its own motion (its last displacement),
     or, when it has just begun, from `guess` (a per-slot displacement per frame taken from the
     network's estimates). Links are an optimal assignment within the gate; a link is not made
-    when another point or fragment lies within twice its distance plus `margin`, so fragments
-    end rather than swap. Distances are in mm.
+    when another point or fragment lies within twice its distance plus `margin` (once its
+    distance for a guessed motion, which errs more), so fragments end rather than swap.
+    Distances are in mm.
     """
     n_frames = len(points)
     valid = ~np.isnan(points[..., 0])
@@ -53,10 +59,11 @@ def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float, 
             rows, cols = linear_sum_assignment(cost)
             dist = d[rows, cols]
             keep = dist < gates[rows]
+            clear = np.where(gates[rows] == gate, 2 * dist, dist) + margin
             if d.shape[1] > 1:
-                keep &= np.partition(d, 1, axis=1)[rows, 1] > 2 * dist + margin
+                keep &= np.partition(d, 1, axis=1)[rows, 1] > clear
             if d.shape[0] > 1:
-                keep &= np.partition(d, 1, axis=0)[1, cols] > 2 * dist + margin
+                keep &= np.partition(d, 1, axis=0)[1, cols] > clear
             rows, cols = rows[keep], cols[keep]
             new[cols] = ids[rows]
             new_vel[cols] = q[cols] - pos[rows]

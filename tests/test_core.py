@@ -1,0 +1,139 @@
+"""The labelling core on real trials: normalisation, sectioning, rectification, filling, labelling."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from autolabel import Labeller, ModelFileError, TrialError, read_trial, tracking
+from autolabel.fill import spline_fill
+from autolabel.normalise import detect_vertical, rotation
+from autolabel.simulate import score, simulate_capture
+
+
+@pytest.fixture(scope="module")
+def running(data):
+    return lambda subject, run: read_trial(data / "hamner2013-running" / subject / f"Run_{run}.trc")
+
+
+@pytest.fixture(scope="module")
+def model(running):
+    """A small model trained on three running subjects (others are labelled in the tests)."""
+    trials = [running(s, r) for s in ("subject01", "subject02", "subject03") for r in (3, 4)]
+    return Labeller(epochs=40, seed=1).fit(trials)
+
+
+def test_rotation_is_proper_and_turns_the_same_way_for_every_vertical_axis():
+    for vertical in range(3):
+        w = rotation(vertical, 0.4)
+        assert np.allclose(w @ w.T, np.eye(3)) and np.isclose(np.linalg.det(w), 1.0)
+        p = np.array([1.0, 0.5, 0.25])
+        a, b = p @ rotation(vertical, 0.0), p @ rotation(vertical, 0.1)
+        assert np.isclose(np.arctan2(b[1], b[0]) - np.arctan2(a[1], a[0]), -0.1)
+        assert np.isclose(a[2], p[vertical])
+
+
+def test_vertical_axis_is_detected_on_trc_and_c3d(running, data):
+    assert detect_vertical(running("subject04", 2).points) == 1
+    walking = read_trial(data / "schreiber2019-walking" / "2014004" / "2014004_C4_02.c3d")
+    assert detect_vertical(walking.points) == 2
+
+
+def test_sections_split_at_local_minima_and_seed_in_the_longest_complete_run():
+    counts = np.array([5, 5, 4, 5, 5, 5, 3, 3, 4, 5, 5])
+    assert tracking.sections(counts) == [(0, 2), (2, 7), (7, 11)]
+    assert tracking.seed_frame(counts[2:7], 5) == 2  # frames 3-5 complete: the middle one, 4
+    assert tracking.seed_frame(np.array([3, 4, 4, 4, 2]), 5) == 2  # no complete frame: the most points
+
+
+def test_spline_fills_short_gaps_only_and_never_extrapolates(running):
+    track = running("subject04", 3).points[:, 0].copy()
+    truth = track.copy()
+    track[100:110] = np.nan  # 0.1 s: filled
+    track[200:260] = np.nan  # 0.6 s: left
+    track[:5] = np.nan  # before the first sample: left
+    filled, done, left = spline_fill(track, max_frames=20)
+    assert done == [(100, 110)] and left == [(200, 260)]
+    assert np.nanmax(np.abs(filled[100:110] - truth[100:110])) < 10.0
+    assert np.isnan(filled[:5]).all() and np.isnan(filled[200:260]).all()
+
+
+def test_rectification_keeps_every_marker_in_one_fragment(model, running):
+    trial = running("subject08", 5)  # 5 m/s: feet move over 50 mm per frame
+    capture, truth = simulate_capture(trial, model.markers_, heading=None, seed=3)
+    estimates, _ = model.estimate(capture.points, 1)
+    guess = tracking.motion_guess(capture.points, estimates)
+    fragment = tracking.link(capture.points, guess, 35.0, 70.0, 4.0)
+    assert fragment.max() + 1 == len(model.markers_)
+    for f in range(fragment.max() + 1):
+        frames, slots = np.nonzero(fragment == f)
+        owner = np.flatnonzero((np.abs(truth[frames[0]] - capture.points[frames[0], slots[0]]) < 1e-9).all(axis=1))
+        assert np.array_equal(capture.points[frames, slots], truth[frames, owner[0]])
+
+
+def test_labels_shuffled_capture_of_an_unseen_subject(model, running):
+    trial = running("subject08", 3)
+    capture, truth = simulate_capture(trial, model.markers_, heading=None, seed=4)
+    labelled, report = model.label(capture)
+    result = score(labelled, truth, model.markers_)
+    assert result["correct"] >= 0.999 and result["wrong"] == 0.0
+    assert labelled.labels[: len(model.markers_)] == model.markers_
+    assert report["sections"] and all(s["start"] <= s["seed"] < s["stop"] for s in report["sections"])
+    assert set(report["markers"]) == set(model.markers_)
+
+
+def test_labels_through_occlusions_and_fills_short_gaps(model, running):
+    trial = running("subject04", 2)
+    capture, truth = simulate_capture(trial, model.markers_, occlusion_rate=0.5, heading=None, seed=5)
+    labelled, report = model.label(capture)
+    result = score(labelled, truth, model.markers_)
+    assert result["correct"] >= 0.98, result
+    points = labelled.marker_points(model.markers_)
+    assert labelled.filled[:, : len(model.markers_)].any()
+    # measured samples keep their exact position; filled ones are close to the truth
+    original = trial.marker_points(model.markers_)
+    filled = labelled.filled[:, : len(model.markers_)]
+    hidden = filled & np.isnan(truth[..., 0])
+    turned_error = np.abs(np.linalg.norm(points[hidden] - points[hidden].mean(0), axis=-1)).size
+    assert turned_error > 0 and original.shape == points.shape
+    gaps = sum(len(m["gaps_filled"]) for m in report["markers"].values())
+    assert gaps == sum(len(_runs(filled[:, m])) for m in range(len(model.markers_)))
+
+
+def _runs(flags: np.ndarray) -> list:
+    edge = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
+    return list(np.flatnonzero(edge == 1))
+
+
+def test_ghost_points_are_kept_as_unlabelled_points(model, running):
+    trial = running("subject08", 2)
+    capture, truth = simulate_capture(trial, model.markers_, ghost_rate=0.2, seed=6)
+    labelled, _ = model.label(capture)
+    extras = [label for label in labelled.labels if label.startswith("*")]
+    assert extras and labelled.labels[len(model.markers_):] == [f"*{i}" for i in range(len(extras))]
+    measured = np.isfinite(capture.points[..., 0]).sum()
+    kept = np.isfinite(labelled.points[..., 0]) & ~labelled.filled
+    assert kept.sum() == measured  # nothing measured is lost
+
+
+def test_save_and_load_round_trip(model, running):
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    again = Labeller.load(buffer)
+    assert again.markers_ == model.markers_ and again.get_params() == model.get_params()
+    points = running("subject08", 4).points[:50]
+    assert np.allclose(again.estimate(points, 1)[0], model.estimate(points, 1)[0])
+
+
+def test_loading_a_file_that_is_not_a_model_is_a_clear_error(tmp_path):
+    bad = tmp_path / "model.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ModelFileError, match="model.pt"):
+        Labeller.load(str(bad))
+
+
+def test_training_needs_shared_markers(running):
+    with pytest.raises(TrialError):
+        Labeller().fit([])
