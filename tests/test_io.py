@@ -55,11 +55,21 @@ def test_every_c3d_sample_is_read_or_refused(data):
         assert trial.points.dtype == np.float64 and not np.isinf(trial.points).any(), path.name
         gaps = np.isnan(trial.points)
         assert np.array_equal(gaps.any(axis=2), gaps.all(axis=2)), path.name
+        assert not (trial.points == 0).all(axis=2).any(), path.name  # (0, 0, 0) is a gap
         assert trial.name == path.name and trial.rate > 0 and trial.vertical is None
         assert trial.source == path.read_bytes()
         if path.name not in EZC3D_MISREADS:
             assert_matches_ezc3d(path, trial)
     assert not refused, refused
+
+
+def test_gaps_given_as_zero_positions_are_nan(data):
+    """sample_26 gives gaps as (0, 0, 0) with a residual word of 65535.0, not negative."""
+    path = data / "c3d-samples" / "sample_26" / "Walking_Hybrid_1_1.c3d"
+    _, labels, points = ez_points(path)
+    zero = (points == 0).all(axis=2)
+    assert zero.mean() > 0.2
+    assert np.isnan(read_trial(path).points[zero]).all()
 
 
 @pytest.mark.parametrize("name", ["sample_28/type1.C3D", "sample_03/gait-pig.c3d", "sample_04/sub_labels.c3d"])
