@@ -59,8 +59,8 @@ class Labeller:
         ghost_rate: float = 0.5,
         box_quantile: float = 0.01,
         max_acceleration: float = 300.0,
-        reach: float = 200.0,
-        reject_cost: float = 0.7,
+        reach: float = 300.0,
+        reject_cost: float = 0.8,
         max_gap: float = 0.2,
         seed: int = 0,
     ):
