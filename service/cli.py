@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
+from collections.abc import Callable
 
 from autolabel import cli as method_cli
 
@@ -11,12 +13,98 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="autolabel", description="Label motion-capture markers.")
     commands = parser.add_subparsers(dest="command", required=True)
     method_cli.add_commands(commands)
+    add_service_commands(commands)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     return method_cli.run(args)
+
+
+# The service's commands import SQLAlchemy, FastAPI and the workers only when they run.
+
+
+def add_service_commands(commands: argparse._SubParsersAction) -> None:
+    """Register `db`, `worker` on the `autolabel` parser."""
+    db = commands.add_parser("db", help="manage the database schema (AUTOLABEL_DATABASE_URL)")
+    db_commands = db.add_subparsers(dest="db_command", required=True)
+    upgrade = db_commands.add_parser("upgrade", help="migrate the database to the newest schema")
+    upgrade.add_argument("revision", nargs="?", default="head")
+    upgrade.set_defaults(handler=_db_upgrade)
+    downgrade = db_commands.add_parser("downgrade", help="migrate back (`base`: drop all)")
+    downgrade.add_argument("revision")
+    downgrade.set_defaults(handler=_db_downgrade)
+    current = db_commands.add_parser("current", help="show the database's migration revision")
+    current.set_defaults(handler=_db_current)
+
+    worker = commands.add_parser("worker", help="run the job worker pool")
+    worker.add_argument("--concurrency", "-c", type=int, default=None,
+                        help="worker processes (default: AUTOLABEL_WORKER_CONCURRENCY)")
+    worker.set_defaults(handler=_worker)
+
+
+def _one_line_errors(command: Callable[[argparse.Namespace], int | None]):
+    """Turn any failure of a service command into one line on stderr and exit code 1."""
+
+    @functools.wraps(command)
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return command(args) or 0
+        except Exception as error:  # noqa: BLE001 - the command line shows no tracebacks
+            cause = getattr(error, "orig", None) or error
+            message = (str(cause).strip().splitlines() or [type(cause).__name__])[0]
+            print(f"autolabel: error: {message}", file=sys.stderr)
+            return 1
+
+    return run
+
+
+def _settings():
+    from service.settings import Settings
+
+    return Settings()
+
+
+@_one_line_errors
+def _db_upgrade(args: argparse.Namespace) -> None:
+    from service.db import current_revision, upgrade
+
+    url = _settings().database_url
+    upgrade(url, args.revision)
+    print(f"database at migration {current_revision(url)}")
+
+
+@_one_line_errors
+def _db_downgrade(args: argparse.Namespace) -> None:
+    from service.db import current_revision, downgrade
+
+    url = _settings().database_url
+    downgrade(url, args.revision)
+    print(f"database at migration {current_revision(url) or 'none'}")
+
+
+@_one_line_errors
+def _db_current(args: argparse.Namespace) -> None:
+    from service.db import current_revision, head_revision
+
+    current = current_revision(_settings().database_url)
+    print(f"current: {current or 'none'}  newest: {head_revision()}")
+
+
+@_one_line_errors
+def _worker(args: argparse.Namespace) -> None:
+    from service.db import require_current
+    from service.logs import configure_logging
+    from worker.pool import run_pool
+
+    settings = _settings()
+    concurrency = args.concurrency or settings.worker_concurrency
+    if concurrency < 1:
+        raise ValueError("--concurrency must be at least 1")
+    require_current(settings.database_url)
+    configure_logging(settings.log_level)
+    run_pool(settings, concurrency)
 
 
 if __name__ == "__main__":

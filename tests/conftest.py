@@ -12,3 +12,121 @@ def data() -> Path:
     if not DATA.is_dir():
         pytest.skip(f"real data folder {DATA} is absent")
     return DATA
+
+
+# ---------------------------------------------------------------- databases and worker pools
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import uuid  # noqa: E402
+
+from sqlalchemy import create_engine, make_url, text  # noqa: E402
+
+FAST_QUEUE = {
+    "AUTOLABEL_LEASE_SECONDS": "2",
+    "AUTOLABEL_POLL_SECONDS": "0.05",
+    "AUTOLABEL_RETRY_BASE_SECONDS": "0.1",
+    "AUTOLABEL_SHUTDOWN_GRACE_SECONDS": "10",
+}
+"""Settings for worker processes in tests: short leases so that lost workers are noticed fast."""
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path):
+    """The URL of a freshly migrated, empty database: a SQLite file, or on the PostgreSQL of
+    AUTOLABEL_TEST_POSTGRES_URL a new schema, dropped afterwards."""
+    from service.db import upgrade
+
+    if request.param == "sqlite":
+        url = f"sqlite:///{tmp_path / 'autolabel.db'}"
+        upgrade(url)
+        yield url
+        return
+    base = os.environ.get("AUTOLABEL_TEST_POSTGRES_URL")
+    if not base:
+        pytest.skip("AUTOLABEL_TEST_POSTGRES_URL is not set (`make test` and .ci/run set it)")
+    schema = f"test_{uuid.uuid4().hex[:12]}"
+    admin = create_engine(base, isolation_level="AUTOCOMMIT")
+    with admin.connect() as connection:
+        connection.execute(text(f'CREATE SCHEMA "{schema}"'))
+    url = make_url(base).update_query_dict({"options": f"-csearch_path={schema}"})
+    try:
+        upgrade(url.render_as_string(hide_password=False))
+        yield url.render_as_string(hide_password=False)
+    finally:
+        with admin.connect() as connection:
+            connection.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+        admin.dispose()
+
+
+@pytest.fixture
+def db(database_url):
+    """A `service.db.Database` on the fresh test database."""
+    from service.db import Database
+
+    database = Database(database_url)
+    yield database
+    database.dispose()
+
+
+class WorkerPool:
+    """A real `autolabel worker` process tree, logging to a file."""
+
+    def __init__(self, database_url: str, concurrency: int, log_path, **settings: str):
+        env = {**os.environ, **FAST_QUEUE, **settings, "AUTOLABEL_DATABASE_URL": database_url}
+        self.log_path = log_path
+        self._log = open(log_path, "ab")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "worker", "--concurrency", str(concurrency)],
+            env=env, stdout=self._log, stderr=subprocess.STDOUT,
+        )
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self, timeout: float = 30) -> int:
+        """SIGTERM the pool and wait for it; returns its exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+        return self.process.returncode
+
+
+@pytest.fixture
+def worker_pool(tmp_path):
+    """Start real worker pools with `worker_pool(database_url, concurrency, **env)`;
+    each is stopped (SIGTERM) at the end of the test."""
+    pools: list[WorkerPool] = []
+
+    def start(database_url: str, concurrency: int = 2, **settings: str) -> WorkerPool:
+        pool = WorkerPool(database_url, concurrency, tmp_path / f"workers-{len(pools)}.log",
+                          **settings)
+        pools.append(pool)
+        return pool
+
+    yield start
+    for pool in pools:
+        pool.stop()
+
+
+def _wait_for(condition, timeout: float = 60, interval: float = 0.1, what: str = "condition"):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if value := condition():
+            return value
+        time.sleep(interval)
+    pytest.fail(f"timed out after {timeout}s waiting for {what}")
+
+
+@pytest.fixture
+def wait_for():
+    """`wait_for(condition, timeout, what=...)` polls `condition()` until it returns something
+    truthy and returns that; the test fails on timeout."""
+    return _wait_for

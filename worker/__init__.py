@@ -1,0 +1,1 @@
+"""The worker pool: processes that claim jobs from the database and run them."""

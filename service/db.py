@@ -1,0 +1,184 @@
+"""Database plumbing: the declarative base, engines for SQLite and PostgreSQL, and migrations."""
+from __future__ import annotations
+
+from contextlib import AbstractContextManager
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import JSON, CheckConstraint, DateTime, Engine, MetaData, create_engine, event, make_url, text
+from sqlalchemy.dialects.postgresql import JSONB
+from sqlalchemy.sql.elements import TextClause
+from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
+from sqlalchemy.types import TypeDecorator
+
+MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    """The current time, timezone-aware in UTC (the only kind of time stored)."""
+    return datetime.now(UTC)
+
+
+class UTCDateTime(TypeDecorator):
+    """A timestamp stored in UTC and always read back timezone-aware, on SQLite too."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Any) -> datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError("naive datetime; use an aware one (service.db.utcnow)")
+        value = value.astimezone(UTC)
+        return value if dialect.name == "postgresql" else value.replace(tzinfo=None)
+
+    def process_result_value(self, value: datetime | None, dialect: Any) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+JSONType = JSON().with_variant(JSONB(), "postgresql")
+
+
+def is_one_of(column: str, values: tuple[str, ...]) -> TextClause:
+    """The SQL condition `column IN (values)`, for constraints and partial indexes."""
+    allowed = ", ".join(f"'{value}'" for value in values)
+    return text(f"{column} IN ({allowed})")
+
+
+def one_of(column: str, values: tuple[str, ...]) -> CheckConstraint:
+    """A check constraint named after `column` that allows only `values`."""
+    return CheckConstraint(is_one_of(column, values), name=column)
+
+
+class Base(DeclarativeBase):
+    """Base of all tables; constraint names follow `NAMING_CONVENTION`."""
+
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+    type_annotation_map = {datetime: UTCDateTime, dict[str, Any]: JSONType, list[Any]: JSONType}
+
+
+def load_models() -> MetaData:
+    """Import every table module so that `Base.metadata` is complete; return it."""
+    from service.auth import models as _auth  # noqa: F401
+    from service.blobs import models as _blobs  # noqa: F401
+    from service.jobs import models as _jobs  # noqa: F401
+    from service.markersets import models as _markersets  # noqa: F401
+    from service.registry import models as _registry  # noqa: F401
+    from service.schedules import models as _schedules  # noqa: F401
+    from service.sessions import models as _sessions  # noqa: F401
+    from service.trials import models as _trials  # noqa: F401
+
+    return Base.metadata
+
+
+def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
+    # Let SQLAlchemy emit BEGIN itself (see _sqlite_begin) instead of pysqlite's implicit one.
+    dbapi_connection.isolation_level = None
+    cursor = dbapi_connection.cursor()
+    for pragma in ("journal_mode=WAL", "foreign_keys=ON", "synchronous=NORMAL"):
+        cursor.execute(f"PRAGMA {pragma}")
+    cursor.close()
+
+
+def _sqlite_begin(connection: Any) -> None:
+    # Take the write lock at BEGIN: transactions queue on the busy timeout instead of failing
+    # when a reader later wants to write, and a claim sees no other claim half-done.
+    connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+
+def create_db_engine(url: str, sqlite_busy_timeout: float = 30.0) -> Engine:
+    """An engine for `url`; SQLite gets WAL, foreign keys, a busy timeout and BEGIN IMMEDIATE."""
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite":
+        return create_engine(parsed, pool_pre_ping=True)
+    if parsed.database and parsed.database != ":memory:":
+        Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
+    engine = create_engine(parsed, connect_args={"timeout": sqlite_busy_timeout})
+    event.listen(engine, "connect", _sqlite_connect)
+    event.listen(engine, "begin", _sqlite_begin)
+    return engine
+
+
+class Database:
+    """An engine and its session factory."""
+
+    def __init__(self, url: str, sqlite_busy_timeout: float = 30.0):
+        self.url = url
+        self.engine = create_db_engine(url, sqlite_busy_timeout)
+        self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    def transaction(self) -> AbstractContextManager[Session]:
+        """A session in a transaction that commits on exit, or rolls back on an exception."""
+        return self.sessions.begin()
+
+    def dispose(self) -> None:
+        """Close all pooled connections."""
+        self.engine.dispose()
+
+
+def alembic_config(url: str):
+    """The Alembic configuration for our migrations, pointed at `url`."""
+    from alembic.config import Config
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS))
+    config.attributes["database_url"] = url
+    return config
+
+
+def upgrade(url: str, revision: str = "head") -> None:
+    """Migrate the database at `url` to `revision` (the only way the schema is made)."""
+    from alembic import command
+
+    command.upgrade(alembic_config(url), revision)
+
+
+def downgrade(url: str, revision: str) -> None:
+    """Migrate the database at `url` back to `revision` (`base`: no tables)."""
+    from alembic import command
+
+    command.downgrade(alembic_config(url), revision)
+
+
+def current_revision(url: str) -> str | None:
+    """The migration revision the database at `url` is at (None when never migrated)."""
+    from alembic.runtime.migration import MigrationContext
+
+    engine = create_db_engine(url)
+    try:
+        with engine.connect() as connection:
+            return MigrationContext.configure(connection).get_current_revision()
+    finally:
+        engine.dispose()
+
+
+def head_revision() -> str | None:
+    """The newest migration revision in `migrations/`."""
+    from alembic.script import ScriptDirectory
+
+    return ScriptDirectory.from_config(alembic_config("")).get_current_head()
+
+
+class NotMigrated(RuntimeError):
+    """The database schema is not at the newest migration."""
+
+
+def require_current(url: str) -> None:
+    """Raise `NotMigrated` unless the database at `url` is at the newest migration."""
+    current, head = current_revision(url), head_revision()
+    if current != head:
+        shown = make_url(url).render_as_string(hide_password=True)
+        raise NotMigrated(f"database {shown} is at migration {current or 'none'}, not {head}: "
+                          "run `autolabel db upgrade`")

@@ -1,0 +1,56 @@
+"""Model version, alias and alias-history tables."""
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import ForeignKey, String, Text, UniqueConstraint
+from sqlalchemy.orm import Mapped, mapped_column
+
+from service.db import Base, utcnow
+
+
+class ModelVersion(Base):
+    """An immutable trained model: version 1, 2, ... per marker set, with its lineage."""
+
+    __tablename__ = "model_versions"
+    __table_args__ = (UniqueConstraint("marker_set_id", "version"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    marker_set_id: Mapped[int] = mapped_column(ForeignKey("marker_sets.id"))
+    version: Mapped[int]
+    artifact_sha256: Mapped[str] = mapped_column(ForeignKey("blobs.sha256"))
+    params: Mapped[dict[str, Any]]
+    library_versions: Mapped[dict[str, Any]]
+    training_job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
+    dataset: Mapped[list[Any]]
+    """The manifest: one `{trial_id, sha256, subject, file_name}` per training trial."""
+    metrics: Mapped[dict[str, Any]]
+    archived: Mapped[bool] = mapped_column(default=False)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Alias(Base):
+    """A named pointer such as `production` from a marker set to one of its versions."""
+
+    __tablename__ = "aliases"
+
+    marker_set_id: Mapped[int] = mapped_column(ForeignKey("marker_sets.id"), primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), primary_key=True)
+    model_version_id: Mapped[int] = mapped_column(ForeignKey("model_versions.id"))
+    updated_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class AliasEvent(Base):
+    """One move of an alias (append-only): from, to, who, why and when."""
+
+    __tablename__ = "alias_events"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    marker_set_id: Mapped[int] = mapped_column(ForeignKey("marker_sets.id"))
+    alias: Mapped[str] = mapped_column(String(64))
+    from_version_id: Mapped[int | None] = mapped_column(ForeignKey("model_versions.id"))
+    to_version_id: Mapped[int] = mapped_column(ForeignKey("model_versions.id"))
+    actor: Mapped[str] = mapped_column(String(200))
+    reason: Mapped[str] = mapped_column(Text, default="")
+    created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)

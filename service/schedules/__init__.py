@@ -1,0 +1,1 @@
+"""Cron schedules per marker set and the record of their runs."""

@@ -1,0 +1,1 @@
+"""Capture sessions, their captures and the labelling results."""

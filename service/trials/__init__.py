@@ -1,0 +1,1 @@
+"""Training trials: labelled captures a marker set's models learn from."""

@@ -1,0 +1,151 @@
+"""One worker process: claims jobs one at a time, keeps their leases alive, records outcomes."""
+from __future__ import annotations
+
+import logging
+import os
+import secrets
+import socket
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+
+from sqlalchemy.exc import DBAPIError
+
+from autolabel.trial import TrialError
+from service.db import Database
+from service.jobs import workers
+from service.jobs.queue import Lease, LeaseLost, Queue
+from service.settings import Settings
+from worker.handlers import Handler, JobContext
+
+log = logging.getLogger("autolabel.worker")
+
+PROGRESS_INTERVAL = 0.5
+"""Seconds between progress writes; calls in between only check whether the job must stop."""
+
+
+class Released(Exception):
+    """The worker is stopping: the job goes back to the queue unfinished."""
+
+
+@dataclass
+class _Running:
+    lease: Lease
+    lost: threading.Event = field(default_factory=threading.Event)
+
+
+class Worker:
+    """Runs jobs until `stop()`; a stop lets the current job finish or release it."""
+
+    def __init__(self, settings: Settings, handlers: dict[str, Handler],
+                 parent_pid: int | None = None):
+        self.settings = settings
+        self.handlers = handlers
+        self.parent_pid = parent_pid
+        self.db = Database(settings.database_url, settings.sqlite_busy_timeout_seconds)
+        self.queue = Queue(
+            self.db,
+            lease_seconds=settings.lease_seconds,
+            retry_base_seconds=settings.retry_base_seconds,
+            retry_max_seconds=settings.retry_max_seconds,
+        )
+        self.name = f"{socket.gethostname()}:{os.getpid()}:{secrets.token_hex(3)}"
+        self._stopping = threading.Event()
+        self._finished = threading.Event()
+        self._running: _Running | None = None
+
+    def stop(self) -> None:
+        """Ask the worker to stop after (or, at its next progress point, instead of) its job."""
+        self._stopping.set()
+
+    def run(self) -> None:
+        """Claim and run jobs until stopped."""
+        workers.register(self.db, self.name)
+        log.info("worker %s started", self.name)
+        heartbeat = threading.Thread(target=self._heartbeat, name="heartbeat", daemon=True)
+        heartbeat.start()
+        next_reap = 0.0
+        try:
+            while not self._stopping.is_set():
+                if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                    log.warning("worker %s: pool process gone, stopping", self.name)
+                    break
+                try:
+                    if time.monotonic() >= next_reap:
+                        self._reap()
+                        next_reap = time.monotonic() + self.settings.heartbeat_seconds
+                    lease = self.queue.claim(self.name, list(self.handlers))
+                except DBAPIError as error:
+                    log.warning("worker %s: database error: %s", self.name, error.orig)
+                    lease = None
+                if lease is None:
+                    self._stopping.wait(self.settings.poll_seconds)
+                else:
+                    self._run(lease)
+        finally:
+            self._finished.set()
+            heartbeat.join()
+            workers.stopped(self.db, self.name)
+            self.db.dispose()
+            log.info("worker %s stopped", self.name)
+
+    def _reap(self) -> None:
+        for job in self.queue.reap():
+            log.warning("job %d %s: %s -> %s", job.id, job.kind, job.errors[-1]["error"], job.state)
+
+    def _run(self, lease: Lease) -> None:
+        job = f"job {lease.job_id} {lease.kind}"
+        log.info("%s: running, attempt %d of %d", job, lease.attempt, lease.max_attempts)
+        self._running = running = _Running(lease)
+        started = time.monotonic()
+        context = JobContext(lease, self.db, self._progress(running))
+        try:
+            try:
+                self.queue.complete(lease, self.handlers[lease.kind](context))
+                log.info("%s: succeeded in %.2fs", job, time.monotonic() - started)
+            except (LeaseLost, Released):
+                raise
+            except TrialError as error:
+                self.queue.fail(lease, str(error), permanent=True)
+                log.warning("%s: failed (bad input): %s", job, error)
+            except Exception as error:
+                state = self.queue.fail(lease, f"{type(error).__name__}: {error}")
+                log.warning("%s: attempt %d: %s: %s -> %s", job, lease.attempt,
+                            type(error).__name__, error, state)
+                log.debug("%s", traceback.format_exc())
+        except Released:
+            self.queue.release(lease)
+            log.info("%s: released (worker stopping)", job)
+        except LeaseLost:
+            log.warning("%s: lease lost (cancelled or expired); nothing written", job)
+        finally:
+            self._running = None
+
+    def _progress(self, running: _Running):
+        last_write = time.monotonic()
+
+        def report(fraction: float, message: str = "") -> None:
+            nonlocal last_write
+            if self._stopping.is_set():
+                raise Released()
+            if running.lost.is_set():
+                raise LeaseLost(f"job {running.lease.job_id}: lease lost")
+            if time.monotonic() - last_write >= PROGRESS_INTERVAL:
+                last_write = time.monotonic()
+                self.queue.progress(running.lease, fraction, message)
+
+        return report
+
+    def _heartbeat(self) -> None:
+        """Renew the current lease and record the worker as alive, until the worker ends."""
+        while not self._finished.wait(self.settings.heartbeat_seconds):
+            running = self._running
+            try:
+                if running is not None:
+                    self.queue.heartbeat(running.lease)
+                workers.beat(self.db, self.name, running.lease.job_id if running else None)
+            except LeaseLost:
+                running.lost.set()
+            except DBAPIError as error:
+                log.warning("worker %s: heartbeat failed: %s", self.name, error.orig)
