@@ -6,15 +6,31 @@ the transaction that marks the job succeeded, after the lease is checked. `None`
 """
 from __future__ import annotations
 
+import functools
+import io
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
-from autolabel.trial import TrialError
+from sqlalchemy import select
+
+from autolabel import Labeller, TrialError, read_trial, trial_bytes
+from service.blobs import service as blobs
 from service.db import Database
 from service.jobs.queue import Lease, Save
+from service.markersets.models import MarkerSet
+from service.registry import service as registry
+from service.registry.models import ModelVersion
+from service.sessions.models import Capture, LabellingResult
+from service.trials.models import TrainingTrial
+
+AXES = "xyz"
+
+
+class JobError(Exception):
+    """A job that cannot succeed however often it runs (like `TrialError`): no retries."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +58,92 @@ def handles(kind: str) -> Callable[[Handler], Handler]:
         return handler
 
     return register
+
+
+@handles("train")
+def train(context: JobContext) -> Save:
+    """Train a new model version: payload `marker_set_id`, `trial_ids`, `params` (Labeller's)."""
+    payload = context.payload
+    with context.db.transaction() as session:
+        marker_set = session.get(MarkerSet, payload["marker_set_id"])
+        if marker_set is None:
+            raise JobError(f"marker set {payload['marker_set_id']} does not exist")
+        rows = session.scalars(select(TrainingTrial).where(
+            TrainingTrial.id.in_(payload["trial_ids"]),
+            TrainingTrial.marker_set_id == marker_set.id,
+        ).order_by(TrainingTrial.id)).all()
+        missing = sorted(set(payload["trial_ids"]) - {row.id for row in rows})
+        if missing:
+            raise JobError(f"marker set {marker_set.id} has no trials {missing}")
+        files = [(row, blobs.read(session, row.blob_sha256)) for row in rows]
+    trials = [replace(read_trial(row.file_name, data, markers=marker_set.labels), subject=row.subject)
+              for row, data in files]
+    vertical = AXES.index(marker_set.vertical_axis) if marker_set.vertical_axis else None
+    params = {"markers": marker_set.labels, "vertical": vertical, **payload.get("params", {})}
+    model = Labeller(**params).fit(trials, progress=context.progress)
+    artifact = io.BytesIO()
+    model.save(artifact)
+    dataset = [{"trial_id": row.id, "sha256": row.blob_sha256, "subject": row.subject,
+                "file_name": row.file_name} for row, _ in files]
+
+    def save(session) -> dict[str, Any]:
+        version = registry.create_version(
+            session,
+            marker_set.id,
+            artifact_sha256=blobs.store_bytes(session, artifact.getvalue()).sha256,
+            params=model.get_params(),
+            library_versions=model.versions_,
+            training_job_id=context.lease.job_id,
+            dataset=dataset,
+            metrics=model.metrics_,
+        )
+        return {"model_version_id": version.id, "version": version.version}
+
+    return save
+
+
+@handles("label")
+def label(context: JobContext) -> Save:
+    """Label a capture: payload `capture_id`, and `model_version_id` (default: the marker set's
+    production version when the job starts)."""
+    payload = context.payload
+    with context.db.transaction() as session:
+        capture = session.get(Capture, payload["capture_id"])
+        if capture is None:
+            raise JobError(f"capture {payload['capture_id']} does not exist")
+        marker_set_id = capture.session.marker_set_id
+        if "model_version_id" in payload:
+            version = session.get(ModelVersion, payload["model_version_id"])
+        else:
+            version = registry.resolve(session, marker_set_id, registry.PRODUCTION)
+        if version is None or version.marker_set_id != marker_set_id:
+            raise JobError(f"marker set {marker_set_id} has no such model: train one first")
+        data = blobs.read(session, capture.blob_sha256)
+    model = _model(context.db, version.artifact_sha256)
+    labelled, report = model.label(read_trial(capture.file_name, data), progress=context.progress)
+    output = trial_bytes(labelled, "c3d")
+
+    def save(session) -> dict[str, Any]:
+        result = LabellingResult(
+            capture_id=capture.id,
+            model_version_id=version.id,
+            job_id=context.lease.job_id,
+            labelled_sha256=blobs.store_bytes(session, output).sha256,
+            report=report,
+        )
+        session.add(result)
+        session.flush()
+        return {"result_id": result.id, "model_version_id": version.id, "version": version.version}
+
+    return save
+
+
+@functools.lru_cache(maxsize=4)
+def _model(db: Database, sha256: str) -> Labeller:
+    """A model artifact, loaded once per process (versions are immutable)."""
+    with db.transaction() as session:
+        data = blobs.read(session, sha256)
+    return Labeller.load(io.BytesIO(data))
 
 
 # Kinds for tests and benchmarks of the queue itself.

@@ -18,13 +18,17 @@ RESTART_DELAY = 1.0
 """Seconds before a slot whose process died gets a new one."""
 
 
-def process_main(settings_data: dict[str, Any], parent_pid: int) -> None:
+def process_main(settings_data: dict[str, Any], parent_pid: int, threads: int) -> None:
     """Entry point of one worker process: import the library once, then run jobs."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the pool, which sends SIGTERM
     settings = Settings(**settings_data)
     configure_logging(settings.log_level)
-    from worker.handlers import HANDLERS  # imports torch and autolabel, once per process
+    import torch
+
+    from worker.handlers import HANDLERS  # imports autolabel, once per process
     from worker.runner import Worker
+
+    torch.set_num_threads(threads)
 
     worker = Worker(settings, HANDLERS, parent_pid=parent_pid)
     signal.signal(signal.SIGTERM, lambda *_: worker.stop())
@@ -36,12 +40,13 @@ def run_pool(settings: Settings, concurrency: int) -> None:
     each finishes or releases its job; any still running after the grace period is killed."""
     context = multiprocessing.get_context("spawn")
     settings_data = settings.model_dump()
+    threads = max(1, (os.cpu_count() or 1) // concurrency)  # torch threads per process
     stopping = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stopping.set())
 
     def start(slot: int) -> multiprocessing.Process:
-        process = context.Process(target=process_main, args=(settings_data, os.getpid()),
+        process = context.Process(target=process_main, args=(settings_data, os.getpid(), threads),
                                   name=f"worker-{slot}")
         process.start()
         return process

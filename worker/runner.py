@@ -17,7 +17,7 @@ from service.db import Database
 from service.jobs import workers
 from service.jobs.queue import Lease, LeaseLost, Queue
 from service.settings import Settings
-from worker.handlers import Handler, JobContext
+from worker.handlers import Handler, JobContext, JobError
 
 log = logging.getLogger("autolabel.worker")
 
@@ -106,7 +106,7 @@ class Worker:
                 log.info("%s: succeeded in %.2fs", job, time.monotonic() - started)
             except (LeaseLost, Released):
                 raise
-            except TrialError as error:
+            except (TrialError, JobError) as error:
                 self.queue.fail(lease, str(error), permanent=True)
                 log.warning("%s: failed (bad input): %s", job, error)
             except Exception as error:
