@@ -121,32 +121,30 @@ def _label(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from autolabel.io import read_trial
-    from autolabel.simulate import score, simulate_capture
+    from autolabel.simulate import evaluate, overall
 
     heading = None if args.heading == "random" else float(args.heading)
-    params = _params(args)
-    model = _fit(args.train, params)
+    model = _fit(args.train, _params(args))
     train_subjects = {_subject(read_trial(p), p) for p in args.train}
-    rows, totals = [], {"samples": 0, "correct": 0.0, "wrong": 0.0, "missing": 0.0}
-    for i, path in enumerate(args.test):
-        trial = read_trial(path)
+    tests = [read_trial(path) for path in args.test]
+    for trial, path in zip(tests, args.test):
         if _subject(trial, path) in train_subjects:
             print(f"warning: {path} is of a training subject ({_subject(trial, path)})", file=sys.stderr)
-        markers = [m for m in model.markers_ if m in trial.labels]
-        capture, truth = simulate_capture(trial, markers, occlusion_rate=args.occlusion_rate,
-                                          occlusion_max=args.occlusion_max, ghost_rate=args.ghost_rate,
-                                          heading=heading, seed=args.capture_seed + i)
-        labelled, _ = model.label(capture)
-        result = score(labelled, truth, markers)
-        rows.append((path, result))
-        totals["samples"] += result["samples"]
-        for key in ("correct", "wrong", "missing"):
-            totals[key] += result[key] * result["samples"]
-    width = max(len(p) for p, _ in rows)
-    print(f"{'trial':<{width}}  {'samples':>8}  {'correct':>8}  {'wrong':>7}  {'missing':>7}")
-    for path, r in rows + [("overall", {**totals, **{k: totals[k] / max(totals['samples'], 1) for k in ('correct', 'wrong', 'missing')}})]:
-        print(f"{path:<{width}}  {r['samples']:>8}  {r['correct']:>8.3%}  {r['wrong']:>7.3%}  {r['missing']:>7.3%}")
+    results = evaluate(model, tests, seed=args.capture_seed, occlusion_rate=args.occlusion_rate,
+                       occlusion_max=args.occlusion_max, ghost_rate=args.ghost_rate, heading=heading)
+    for result, path in zip(results, args.test):
+        result["trial"] = path
+    print(format_table(results + [overall(results)]))
     return 0
+
+
+def format_table(results: list[dict]) -> str:
+    """Scores as an aligned text table, one row per trial."""
+    width = max(len(r["trial"]) for r in results)
+    lines = [f"{'trial':<{width}}  {'samples':>8}  {'correct':>8}  {'wrong':>7}  {'missing':>7}"]
+    for r in results:
+        lines.append(f"{r['trial']:<{width}}  {r['samples']:>8}  {r['correct']:>8.3%}  {r['wrong']:>7.3%}  {r['missing']:>7.3%}")
+    return "\n".join(lines)
 
 
 def _subject(trial, path: str) -> str:

@@ -204,15 +204,15 @@ class Labeller:
     def _predict(self, body: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         """Estimated marker positions `[F, M, 3]` (body frame, mm) for body-frame points `[F, N, 3]`."""
         grid = np.asarray(self.grid, dtype=np.float64)
-        units = torch.as_tensor((body - lo) / (hi - lo) * grid, dtype=torch.float32)
+        to_units = torch.as_tensor(grid / (hi - lo), dtype=torch.float32)
+        origin = torch.as_tensor(lo, dtype=torch.float32)
         s = self.scaling_
         out = []
         with torch.no_grad():
-            for chunk in torch.split(units, 8192):
-                readings = _scale(sensor_readings(chunk, self.grid), s["in_lo"], s["in_hi"])
-                out.append(_unscale(self.net_(readings), s["out_lo"], s["out_hi"]))
-        estimate = torch.cat(out).reshape(len(body), -1, 3).double().numpy()
-        return estimate / grid * (hi - lo) + lo
+            for chunk in torch.split(torch.as_tensor(body, dtype=torch.float32), 8192):
+                readings = _scale(sensor_readings((chunk - origin) * to_units, self.grid), s["in_lo"], s["in_hi"])
+                out.append(_unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3))
+        return (torch.cat(out) / to_units + origin).double().numpy()
 
     def estimate(self, points: np.ndarray, vertical: int) -> tuple[np.ndarray, float]:
         """Network estimates `[F, M, 3]` (world mm) for anonymous points, and the heading used.
@@ -224,6 +224,7 @@ class Labeller:
         centred = points - centre[:, None]
         frames = np.flatnonzero(~np.isnan(centre[:, 0]))
         sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), 120)).astype(int)]]
+        box_sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), 2000)).astype(int)]]
 
         def misfit(heading: float) -> float:
             body = sample @ rotation(vertical, heading)
@@ -233,14 +234,14 @@ class Labeller:
             d = np.minimum(np.nan_to_num(d, nan=1e9), 150.0)
             return float(d.min(axis=2).mean() + d.min(axis=1).mean())
 
-        candidates = np.radians(np.arange(0, 360, 15.0))
+        candidates = np.radians(np.arange(0, 360, 30.0))
         heading = min(candidates, key=misfit)
         for _ in range(3):
             heading += self._heading_correction(sample @ rotation(vertical, heading))
-        body = centred @ rotation(vertical, heading)
-        lo, hi = box(body, self.box_quantile)
-        est = self._predict(body, lo, hi)
-        return est @ rotation(vertical, heading).T + centre[:, None], float(heading)
+        turn = rotation(vertical, heading)
+        lo, hi = box(box_sample @ turn, self.box_quantile)
+        est = self._predict(_turn(centred, turn), lo, hi)
+        return _turn(est, turn.T) + centre[:, None], float(heading)
 
     def _heading_correction(self, body: np.ndarray) -> float:
         """Angle that turns body-frame points onto the training shape, after pairing them with estimates.
@@ -375,6 +376,11 @@ class Labeller:
         model.metrics_ = state["metrics"]
         model.versions_ = state["versions"]
         return model
+
+
+def _turn(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """`points @ matrix` for `[..., 3]` points, as one 2-D product."""
+    return (points.reshape(-1, 3) @ matrix).reshape(points.shape)
 
 
 def _pack(span: np.ndarray, chosen: np.ndarray) -> np.ndarray:

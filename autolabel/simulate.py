@@ -101,3 +101,25 @@ def score(labelled: Trial, truth: np.ndarray, markers: list[str]) -> dict:
         "wrong": float(wrong.sum() / total),
         "missing": float((visible & ~correct & ~wrong).sum() / total),
     }
+
+
+def evaluate(model, trials: list[Trial], *, seed: int = 0, **capture_options) -> list[dict]:
+    """Label a simulated capture of every trial with `model`; one score per trial (see `score`).
+
+    `capture_options` go to `simulate_capture`; trial i uses seed `seed + i`. Markers of the
+    model that a trial lacks are left out of its score.
+    """
+    results = []
+    for i, trial in enumerate(trials):
+        markers = [m for m in model.markers_ if m in trial.labels]
+        capture, truth = simulate_capture(trial, markers, seed=seed + i, **capture_options)
+        labelled, _ = model.label(capture)
+        results.append({"trial": trial.name, **score(labelled, truth, markers)})
+    return results
+
+
+def overall(results: list[dict]) -> dict:
+    """Sample-weighted totals of per-trial scores."""
+    samples = sum(r["samples"] for r in results)
+    total = {key: sum(r[key] * r["samples"] for r in results) / max(samples, 1) for key in ("correct", "wrong", "missing")}
+    return {"trial": "overall", "samples": samples, **total}

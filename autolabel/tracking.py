@@ -2,10 +2,8 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
+from numba import njit
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse import csr_matrix
-from scipy.spatial.distance import cdist
 
 UNREACHABLE = 1e9
 
@@ -17,79 +15,124 @@ def motion_guess(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
     more than their frame-to-frame motion does, so a fragment that has just begun can still
     predict where it goes next.
     """
-    motion = np.diff(estimates, axis=0, append=estimates[-1:])
-    nearest = np.zeros(points.shape[:2], dtype=np.int64)
-    for lo in range(0, len(points), 4096):
-        nearest[lo : lo + 4096] = _distances(points[lo : lo + 4096], estimates[lo : lo + 4096]).argmin(axis=2)
-    return np.take_along_axis(motion, nearest[..., None], axis=1)
+    return _motion_guess(points, estimates)
 
 
-def _distances(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
-    """Distances `[F, N, M]` from every point to every marker estimate (inf for absent points)."""
-    d = torch.cdist(torch.as_tensor(np.nan_to_num(points, nan=1e12)), torch.as_tensor(estimates)).numpy()
-    return d
+@njit(cache=True)
+def _motion_guess(points, estimates):  # pragma: no cover - compiled
+    n_frames, n_slots, _ = points.shape
+    guess = np.zeros((n_frames, n_slots, 3))
+    for t in range(n_frames - 1):
+        for j in range(n_slots):
+            if np.isnan(points[t, j, 0]):
+                continue
+            nearest, best = 0, np.inf
+            for m in range(estimates.shape[1]):
+                d = _squared(points[t, j], estimates[t, m])
+                if d < best:
+                    nearest, best = m, d
+            guess[t, j] = estimates[t + 1, nearest] - estimates[t, nearest]
+    return guess
+
+
+@njit(cache=True, inline="always")
+def _squared(a, b):  # pragma: no cover - compiled
+    return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2
 
 
 def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float, margin: float) -> np.ndarray:
     """Join points frame to frame into fragments; returns the fragment id of every slot `[F, N]`.
 
-    Each fragment predicts its next position from its own motion (its last displacement),
-    or, when it has just begun, from `guess` (a per-slot displacement per frame taken from the
-    network's estimates). Links are an optimal assignment within the gate; a link is not made
-    when another point or fragment lies within twice its distance plus `margin` (once its
-    distance for a guessed motion, which errs more), so fragments end rather than swap.
-    Distances are in mm.
+    A fragment predicts its next position from its own motion (its last displacement) or,
+    when it has just begun, from `guess` (a displacement per frame taken from the network's
+    estimates), within `gate` or `guess_gate`. A link joins a prediction and a point that are
+    each other's nearest, and only when no other point or prediction lies within twice the
+    link's distance plus `margin` (once its distance for a guessed motion, which errs more):
+    fragments end rather than swap. Such links are what an optimal assignment would choose,
+    so none is needed. Distances are in mm.
     """
-    n_frames = len(points)
-    valid = ~np.isnan(points[..., 0])
-    fragment = np.full(valid.shape, -1, dtype=np.int64)
+    return _link(points, guess, gate, guess_gate, margin)
+
+
+@njit(cache=True)
+def _link(points, guess, gate, guess_gate, margin):  # pragma: no cover - compiled
+    n_frames, n_slots, _ = points.shape
+    fragment = np.full((n_frames, n_slots), -1, dtype=np.int64)
+    predicted = np.full((n_slots, 3), np.nan)  # where each slot of the frame before goes next
+    moving = np.zeros(n_slots, dtype=np.bool_)
+    d = np.empty((n_slots, n_slots))  # squared distances, prediction i to point j
+    row_best = np.empty(n_slots, dtype=np.int64)
+    row_second = np.empty(n_slots)
     next_id = 0
-    ids = np.empty(0, dtype=np.int64)
-    pos = vel = np.empty((0, 3))
-    gates = np.empty(0)
     for t in range(n_frames):
-        slots = np.flatnonzero(valid[t])
-        q = points[t, slots]
-        new = np.full(len(slots), -1, dtype=np.int64)
-        new_vel = guess[t, slots]
-        new_gates = np.full(len(slots), guess_gate)
-        if len(ids) and len(slots):
-            d = cdist(pos + vel, q)
-            cost = np.where(d < gates[:, None], d, UNREACHABLE)
-            rows, cols = linear_sum_assignment(cost)
-            dist = d[rows, cols]
-            keep = dist < gates[rows]
-            clear = np.where(gates[rows] == gate, 2 * dist, dist) + margin
-            if d.shape[1] > 1:
-                keep &= np.partition(d, 1, axis=1)[rows, 1] > clear
-            if d.shape[0] > 1:
-                keep &= np.partition(d, 1, axis=0)[1, cols] > clear
-            rows, cols = rows[keep], cols[keep]
-            new[cols] = ids[rows]
-            new_vel[cols] = q[cols] - pos[rows]
-            new_gates[cols] = gate
-        born = new < 0
-        new[born] = np.arange(next_id, next_id + born.sum())
-        next_id += int(born.sum())
-        fragment[t, slots] = new
-        ids, pos, vel, gates = new, q, np.nan_to_num(new_vel), new_gates
+        for i in range(n_slots):
+            for j in range(n_slots):
+                if np.isnan(predicted[i, 0]) or np.isnan(points[t, j, 0]):
+                    d[i, j] = np.inf
+                else:
+                    d[i, j] = _squared(predicted[i], points[t, j])
+            row_best[i], _, row_second[i] = _two_smallest(d[i])
+        new_moving = np.zeros(n_slots, dtype=np.bool_)
+        source_of = np.full(n_slots, -1)
+        for j in range(n_slots):
+            if np.isnan(points[t, j, 0]):
+                continue
+            source, best, second = _two_smallest(d[:, j])
+            if source >= 0 and row_best[source] == j:
+                best = np.sqrt(best)
+                clear = ((2 * best if moving[source] else best) + margin) ** 2
+                limit = gate if moving[source] else guess_gate
+                if best < limit and second > clear and row_second[source] > clear:
+                    fragment[t, j] = fragment[t - 1, source]
+                    new_moving[j] = True
+                    source_of[j] = source
+            if fragment[t, j] < 0:
+                fragment[t, j] = next_id
+                next_id += 1
+        for j in range(n_slots):
+            if np.isnan(points[t, j, 0]):
+                predicted[j] = np.nan
+                continue
+            if new_moving[j]:
+                predicted[j] = 2 * points[t, j] - points[t - 1, source_of[j]]
+            else:
+                predicted[j] = points[t, j] + guess[t, j]
+        moving = new_moving
     return fragment
+
+
+@njit(cache=True)
+def _two_smallest(values):  # pragma: no cover - compiled
+    """Index of the smallest value, the smallest and the second smallest."""
+    index, best, second = -1, np.inf, np.inf
+    for k in range(len(values)):
+        if values[k] < best:
+            index, best, second = k, values[k], best
+        elif values[k] < second:
+            second = values[k]
+    return index, best, second
 
 
 def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarray, reach: float) -> np.ndarray:
     """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame."""
-    n_fragments = int(fragment.max()) + 1
+    return _fragment_costs(points, fragment, estimates, reach, int(fragment.max()) + 1)
+
+
+@njit(cache=True)
+def _fragment_costs(points, fragment, estimates, reach, n_fragments):  # pragma: no cover - compiled
     total = np.zeros((n_fragments, estimates.shape[1]))
-    for lo in range(0, len(points), 4096):
-        frag = fragment[lo : lo + 4096]
-        d = _distances(points[lo : lo + 4096], estimates[lo : lo + 4096])
-        valid = frag >= 0
-        cost = np.minimum(d[valid] / reach, 1.0) ** 2
-        ones = np.ones(len(cost))
-        member = csr_matrix((ones, (frag[valid], np.arange(len(cost)))), shape=(n_fragments, len(cost)))
-        total += member @ cost
-    length = np.bincount(fragment[fragment >= 0], minlength=n_fragments)
-    return total / np.maximum(length, 1)[:, None]
+    length = np.zeros(n_fragments)
+    for t in range(points.shape[0]):
+        for j in range(points.shape[1]):
+            f = fragment[t, j]
+            if f < 0:
+                continue
+            length[f] += 1
+            for m in range(estimates.shape[1]):
+                total[f, m] += min(_squared(points[t, j], estimates[t, m]) / reach**2, 1.0)
+    for f in range(n_fragments):
+        total[f] /= max(length[f], 1.0)
+    return total
 
 
 def spans(fragment: np.ndarray) -> np.ndarray:
