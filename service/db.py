@@ -111,6 +111,12 @@ def create_db_engine(url: str, sqlite_busy_timeout: float = 30.0) -> Engine:
     return engine
 
 
+def with_search_path(url: str, schema: str) -> str:
+    """The PostgreSQL `url`, with `schema` first on the search path: its tables live there."""
+    options = {"options": f"-csearch_path={schema}"}
+    return make_url(url).update_query_dict(options).render_as_string(hide_password=False)
+
+
 class Database:
     """An engine and its session factory."""
 

@@ -22,7 +22,7 @@ import sys  # noqa: E402
 import time  # noqa: E402
 import uuid  # noqa: E402
 
-from sqlalchemy import create_engine, make_url, text  # noqa: E402
+from sqlalchemy import create_engine, text  # noqa: E402
 
 FAST_QUEUE = {
     "AUTOLABEL_LEASE_SECONDS": "2",
@@ -37,7 +37,7 @@ FAST_QUEUE = {
 def database_url(request, tmp_path):
     """The URL of a freshly migrated, empty database: a SQLite file, or on the PostgreSQL of
     AUTOLABEL_TEST_POSTGRES_URL a new schema, dropped afterwards."""
-    from service.db import upgrade
+    from service.db import upgrade, with_search_path
 
     if request.param == "sqlite":
         url = f"sqlite:///{tmp_path / 'autolabel.db'}"
@@ -51,10 +51,10 @@ def database_url(request, tmp_path):
     admin = create_engine(base, isolation_level="AUTOCOMMIT")
     with admin.connect() as connection:
         connection.execute(text(f'CREATE SCHEMA "{schema}"'))
-    url = make_url(base).update_query_dict({"options": f"-csearch_path={schema}"})
+    url = with_search_path(base, schema)
     try:
-        upgrade(url.render_as_string(hide_password=False))
-        yield url.render_as_string(hide_password=False)
+        upgrade(url)
+        yield url
     finally:
         with admin.connect() as connection:
             connection.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
