@@ -26,7 +26,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def add_service_commands(commands: argparse._SubParsersAction) -> None:
-    """Register `db`, `worker` on the `autolabel` parser."""
+    """Register `serve`, `worker`, `db` and `keys` on the `autolabel` parser."""
+    serve = commands.add_parser("serve", help="serve the REST API")
+    serve.add_argument("--host", default=None, help="default: AUTOLABEL_HOST (127.0.0.1)")
+    serve.add_argument("--port", type=int, default=None, help="default: AUTOLABEL_PORT (8000)")
+    serve.set_defaults(handler=_serve)
+
     db = commands.add_parser("db", help="manage the database schema (AUTOLABEL_DATABASE_URL)")
     db_commands = db.add_subparsers(dest="db_command", required=True)
     upgrade = db_commands.add_parser("upgrade", help="migrate the database to the newest schema")
@@ -42,6 +47,18 @@ def add_service_commands(commands: argparse._SubParsersAction) -> None:
     worker.add_argument("--concurrency", "-c", type=int, default=None,
                         help="worker processes (default: AUTOLABEL_WORKER_CONCURRENCY)")
     worker.set_defaults(handler=_worker)
+
+    keys = commands.add_parser("keys", help="manage API keys")
+    key_commands = keys.add_subparsers(dest="keys_command", required=True)
+    create = key_commands.add_parser("create", help="create a key and print it (once)")
+    create.add_argument("--role", required=True, choices=("admin", "operator", "reader"))
+    create.add_argument("--name", default="", help="who or what uses the key")
+    create.set_defaults(handler=_keys_create)
+    listing = key_commands.add_parser("list", help="list keys (never their secrets)")
+    listing.set_defaults(handler=_keys_list)
+    revoke = key_commands.add_parser("revoke", help="revoke a key by its id")
+    revoke.add_argument("id", type=int)
+    revoke.set_defaults(handler=_keys_revoke)
 
 
 def _one_line_errors(command: Callable[[argparse.Namespace], int | None]):
@@ -105,6 +122,66 @@ def _worker(args: argparse.Namespace) -> None:
     require_current(settings.database_url)
     configure_logging(settings.log_level)
     run_pool(settings, concurrency)
+
+
+@_one_line_errors
+def _serve(args: argparse.Namespace) -> None:
+    import uvicorn
+
+    from service.app import create_app
+    from service.db import require_current
+    from service.logs import configure_logging
+
+    settings = _settings()
+    require_current(settings.database_url)
+    configure_logging(settings.log_level)
+    uvicorn.run(create_app(settings), host=args.host or settings.host, port=args.port or settings.port,
+                log_config=None)
+
+
+def _database():
+    from service.db import Database, require_current
+
+    settings = _settings()
+    require_current(settings.database_url)
+    return Database(settings.database_url)
+
+
+@_one_line_errors
+def _keys_create(args: argparse.Namespace) -> None:
+    from service.auth.service import create_key
+
+    db = _database()
+    with db.transaction() as session:
+        key, secret = create_key(session, args.name or f"{args.role} key", args.role)
+    print(secret)
+    print(f"key {key.id} ({key.role}, {key.name!r}): keep it safe, it is not shown again",
+          file=sys.stderr)
+
+
+@_one_line_errors
+def _keys_list(args: argparse.Namespace) -> None:
+    from sqlalchemy import select
+
+    from service.auth.models import ApiKey
+
+    with _database().transaction() as session:
+        for key in session.scalars(select(ApiKey).order_by(ApiKey.id)):
+            revoked = f"revoked {key.revoked_at:%Y-%m-%d %H:%M}" if key.revoked_at else "live"
+            print(f"{key.id:>4}  {key.prefix}…  {key.role:<8}  {revoked:<24}  {key.name}")
+
+
+@_one_line_errors
+def _keys_revoke(args: argparse.Namespace) -> None:
+    from service.auth.models import ApiKey
+    from service.auth.service import revoke
+
+    with _database().transaction() as session:
+        key = session.get(ApiKey, args.id)
+        if key is None:
+            raise LookupError(f"no API key {args.id}")
+        revoke(key)
+    print(f"key {args.id} revoked")
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
 from service.blobs.models import Blob, BlobChunk
-from service.db import utcnow
+from service.db import Database, utcnow
 
 CHUNK_SIZE = 1 << 20
 
@@ -54,3 +54,16 @@ def chunks(session: Session, sha256: str) -> Iterator[bytes]:
 def read(session: Session, sha256: str) -> bytes:
     """The blob's whole content."""
     return b"".join(chunks(session, sha256))
+
+
+def stream(db: Database, sha256: str) -> Iterator[bytes]:
+    """The blob's content chunk by chunk, each read in its own short transaction (so that a
+    slow download holds no lock)."""
+    seq = 0
+    while True:
+        with db.transaction() as session:
+            data = session.get(BlobChunk, {"sha256": sha256, "seq": seq})
+        if data is None:
+            return
+        yield data.data
+        seq += 1

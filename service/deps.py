@@ -1,0 +1,92 @@
+"""Typed dependencies: the request's transaction, the caller's key and role, path ids as rows.
+
+"Services flush; the boundary commits": `DbSession` is one transaction per request, committed
+when the handler returns (before the response is sent) and rolled back if it raises.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from service.auth import service as keys
+from service.auth.models import ApiKey
+from service.errors import Problem, not_found
+from service.jobs.models import Job
+from service.markersets.models import MarkerSet
+from service.schemas import Id
+from service.sessions.models import Capture, CaptureSession
+
+
+def _session(request: Request) -> Iterator[Session]:
+    with request.app.state.db.transaction() as session:
+        yield session
+
+
+DbSession = Annotated[Session, Depends(_session, scope="function")]
+
+_bearer = HTTPBearer(auto_error=False, description="an API key from `autolabel keys create`")
+
+
+def _current_key(session: DbSession,
+                 credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> ApiKey:
+    challenge = {"WWW-Authenticate": "Bearer"}
+    if credentials is None:
+        raise Problem(401, "send an API key as `Authorization: Bearer <key>`",
+                      kind="unauthenticated", headers=challenge)
+    key = keys.authenticate(session, credentials.credentials)
+    if key is None:
+        raise Problem(401, "unknown or revoked API key", kind="unauthenticated", headers=challenge)
+    return key
+
+
+def _role(role: str):
+    def check(key: Annotated[ApiKey, Depends(_current_key)]) -> ApiKey:
+        if not keys.allows(key, role):
+            raise Problem(403, f"this needs the {role} role; key {key.prefix}… has {key.role}",
+                          kind="forbidden")
+        return key
+
+    return check
+
+
+Reader = Annotated[ApiKey, Depends(_role("reader"))]
+Operator = Annotated[ApiKey, Depends(_role("operator"))]
+Admin = Annotated[ApiKey, Depends(_role("admin"))]
+
+
+def _row(model, what: str, key: object, session: Session):
+    row = session.get(model, key)
+    if row is None:
+        raise not_found(what, key)
+    return row
+
+
+def _marker_set(marker_set_id: Id, session: DbSession) -> MarkerSet:
+    return _row(MarkerSet, "marker set", marker_set_id, session)
+
+
+def _capture_session(session_id: Id, session: DbSession) -> CaptureSession:
+    return _row(CaptureSession, "session", session_id, session)
+
+
+def _capture(capture_id: Id, session: DbSession) -> Capture:
+    return _row(Capture, "capture", capture_id, session)
+
+
+def _job(job_id: Id, session: DbSession) -> Job:
+    return _row(Job, "job", job_id, session)
+
+
+def _api_key(key_id: Id, session: DbSession) -> ApiKey:
+    return _row(ApiKey, "API key", key_id, session)
+
+
+MarkerSetDep = Annotated[MarkerSet, Depends(_marker_set)]
+SessionDep = Annotated[CaptureSession, Depends(_capture_session)]
+CaptureDep = Annotated[Capture, Depends(_capture)]
+JobDep = Annotated[Job, Depends(_job)]
+ApiKeyDep = Annotated[ApiKey, Depends(_api_key)]

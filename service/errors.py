@@ -1,0 +1,85 @@
+"""Errors as RFC 9457 problem details (`application/problem+json`), with a message for people."""
+from __future__ import annotations
+
+import logging
+from http import HTTPStatus
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.exceptions import HTTPException
+
+log = logging.getLogger("autolabel.api")
+
+PROBLEM_JSON = "application/problem+json"
+
+
+class ProblemDetail(BaseModel):
+    """An RFC 9457 problem: `errors` lists the single problems where there are several."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    errors: list[dict[str, Any]] | None = None
+
+
+class Problem(Exception):
+    """Raise to answer with a problem; `kind` becomes the type `urn:autolabel:problem:<kind>`."""
+
+    def __init__(self, status: int, detail: str, *, kind: str | None = None,
+                 errors: list[dict[str, Any]] | None = None, headers: dict[str, str] | None = None):
+        super().__init__(detail)
+        self.status, self.detail, self.kind, self.errors = status, detail, kind, errors
+        self.headers = headers
+
+
+def not_found(what: str, key: object) -> Problem:
+    """The problem for a path id that names nothing."""
+    return Problem(404, f"{what} {key} does not exist", kind="not-found")
+
+
+def problem_response(request: Request, status: int, detail: str, *, kind: str | None = None,
+                     errors: list[dict[str, Any]] | None = None,
+                     headers: dict[str, str] | None = None) -> JSONResponse:
+    """A problem-details response for `request`."""
+    body = ProblemDetail(
+        type=f"urn:autolabel:problem:{kind}" if kind else "about:blank",
+        title=HTTPStatus(status).phrase,
+        status=status,
+        detail=detail,
+        instance=request.url.path,
+        errors=errors,
+    )
+    return JSONResponse(body.model_dump(exclude_none=True), status_code=status,
+                        media_type=PROBLEM_JSON, headers=headers)
+
+
+def install_handlers(app: FastAPI) -> None:
+    """Answer every error of `app` with problem details."""
+
+    @app.exception_handler(Problem)
+    async def on_problem(request: Request, error: Problem):
+        return problem_response(request, error.status, error.detail, kind=error.kind,
+                                errors=error.errors, headers=error.headers)
+
+    @app.exception_handler(HTTPException)
+    async def on_http(request: Request, error: HTTPException):
+        detail = error.detail if isinstance(error.detail, str) else HTTPStatus(error.status_code).phrase
+        return problem_response(request, error.status_code, detail,
+                                headers=getattr(error, "headers", None))
+
+    @app.exception_handler(RequestValidationError)
+    async def on_invalid(request: Request, error: RequestValidationError):
+        errors = [{"location": list(e["loc"]), "message": e["msg"]} for e in error.errors()]
+        where = ", ".join(".".join(map(str, e["location"])) for e in errors)
+        return problem_response(request, 422, f"invalid request: {where}", kind="invalid-request",
+                                errors=errors)
+
+    @app.exception_handler(Exception)
+    async def on_bug(request: Request, error: Exception):
+        log.exception("%s %s failed", request.method, request.url.path)
+        return problem_response(request, 500, "internal error; the service log has the details")

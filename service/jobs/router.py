@@ -1,0 +1,41 @@
+"""`/jobs`: follow and cancel jobs."""
+from __future__ import annotations
+
+from fastapi import APIRouter
+from sqlalchemy import select
+
+from service.deps import DbSession, JobDep, Operator, Reader
+from service.errors import Problem
+from service.jobs.models import Job
+from service.jobs.queue import cancel
+from service.jobs.schemas import JobOut, State
+from service.pagination import paginate
+from service.schemas import Limit, Name, Offset, Page
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+
+@router.get("", response_model=Page[JobOut])
+def list_jobs(key: Reader, session: DbSession, state: State | None = None,
+              kind: Name | None = None, limit: Limit = 50, offset: Offset = 0):
+    """Jobs, newest first, optionally of one state and kind."""
+    query = select(Job).order_by(Job.id.desc())
+    if state:
+        query = query.where(Job.state == state)
+    if kind:
+        query = query.where(Job.kind == kind)
+    return paginate(session, query, JobOut, limit, offset)
+
+
+@router.get("/{job_id}", response_model=JobOut)
+def get_job(key: Reader, job: JobDep) -> Job:
+    """One job."""
+    return job
+
+
+@router.post("/{job_id}/cancel", response_model=JobOut)
+def cancel_job(key: Operator, job: JobDep, session: DbSession) -> Job:
+    """Cancel a job: a waiting one never starts, a running one stops at its next progress point."""
+    if not cancel(session, job):
+        raise Problem(409, f"job {job.id} has {job.state} already", kind="conflict")
+    return job

@@ -1,0 +1,37 @@
+"""`/marker-sets`: create, list and show marker sets."""
+from __future__ import annotations
+
+from fastapi import APIRouter
+from sqlalchemy import select
+
+from service.deps import Admin, DbSession, MarkerSetDep, Reader
+from service.errors import Problem
+from service.markersets.models import MarkerSet
+from service.markersets.schemas import MarkerSetCreate, MarkerSetOut
+from service.pagination import paginate
+from service.schemas import Limit, Offset, Page
+
+router = APIRouter(prefix="/marker-sets", tags=["marker sets"])
+
+
+@router.post("", status_code=201, response_model=MarkerSetOut)
+def create_marker_set(key: Admin, body: MarkerSetCreate, session: DbSession) -> MarkerSet:
+    """Create a marker set (admin)."""
+    if session.scalar(select(MarkerSet.id).where(MarkerSet.name == body.name)) is not None:
+        raise Problem(409, f"a marker set named {body.name!r} exists already", kind="conflict")
+    marker_set = MarkerSet(**body.model_dump())
+    session.add(marker_set)
+    session.flush()
+    return marker_set
+
+
+@router.get("", response_model=Page[MarkerSetOut])
+def list_marker_sets(key: Reader, session: DbSession, limit: Limit = 50, offset: Offset = 0):
+    """All marker sets, oldest first."""
+    return paginate(session, select(MarkerSet).order_by(MarkerSet.id), MarkerSetOut, limit, offset)
+
+
+@router.get("/{marker_set_id}", response_model=MarkerSetOut)
+def get_marker_set(key: Reader, marker_set: MarkerSetDep) -> MarkerSet:
+    """One marker set."""
+    return marker_set

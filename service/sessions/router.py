@@ -1,0 +1,131 @@
+"""`/marker-sets/{id}/sessions`, `/sessions/{id}` and `/captures/{id}`: upload captures to be
+labelled, follow them, and download the results."""
+from __future__ import annotations
+
+import datetime as dt
+import io
+from pathlib import PurePath
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, File, Form, Query, Request, UploadFile
+from fastapi.responses import Response, StreamingResponse
+from sqlalchemy import select
+
+from service.blobs import service as blobs
+from service.deps import CaptureDep, DbSession, MarkerSetDep, Operator, Reader, SessionDep
+from service.errors import Problem
+from service.pagination import paginate
+from service.registry import service as registry
+from service.schemas import Limit, Name, Offset, Page, Text
+from service.sessions.models import Capture, CaptureSession
+from service.sessions.schemas import CaptureOut, SessionOut, SessionSummaryOut
+from service.sessions.service import add_capture, capture_out, latest_result, session_out
+from service.uploads import read_uploads
+
+router = APIRouter(tags=["sessions and captures"])
+
+
+@router.post("/marker-sets/{marker_set_id}/sessions", status_code=201, response_model=SessionOut)
+def upload_session(
+    key: Operator,
+    marker_set: MarkerSetDep,
+    session: DbSession,
+    files: Annotated[list[UploadFile], File(description="unlabelled C3D or TRC captures")],
+    name: Annotated[Name, Form()],
+    subject: Annotated[Name | None, Form()] = None,
+    date: Annotated[dt.date | None, Form()] = None,
+    notes: Annotated[Text, Form()] = "",
+    when: Annotated[Literal["now", "nightly"], Query(
+        description="`nightly`: leave the captures pending for the marker set's schedule")] = "now",
+) -> SessionOut:
+    """Upload a session's captures; each gets a label job, unless `when=nightly`."""
+    uploads = read_uploads(files)
+    if when == "now" and registry.resolve(session, marker_set.id, registry.PRODUCTION) is None:
+        raise Problem(409, f"marker set {marker_set.name!r} has no production model yet: train one "
+                           "first, or upload with ?when=nightly", kind="no-model")
+    lab_session = CaptureSession(marker_set_id=marker_set.id, name=name, subject=subject,
+                                 date=date, notes=notes)
+    session.add(lab_session)
+    session.flush()
+    for upload in uploads:
+        add_capture(session, lab_session, upload, label=when == "now")
+    session.refresh(lab_session)
+    return session_out(session, lab_session)
+
+
+@router.get("/marker-sets/{marker_set_id}/sessions", response_model=Page[SessionSummaryOut])
+def list_sessions(key: Reader, marker_set: MarkerSetDep, session: DbSession,
+                  limit: Limit = 50, offset: Offset = 0):
+    """The marker set's sessions, newest first."""
+    query = (select(CaptureSession).where(CaptureSession.marker_set_id == marker_set.id)
+             .order_by(CaptureSession.id.desc()))
+    return paginate(session, query, SessionSummaryOut, limit, offset)
+
+
+@router.get("/sessions/{session_id}", response_model=SessionOut)
+def get_session(key: Reader, lab_session: SessionDep, session: DbSession) -> SessionOut:
+    """A session with its captures."""
+    return session_out(session, lab_session)
+
+
+@router.get("/captures/{capture_id}", response_model=CaptureOut)
+def get_capture(key: Reader, capture: CaptureDep, session: DbSession) -> CaptureOut:
+    """A capture, its label job and its latest result."""
+    return capture_out(session, capture)
+
+
+def _result(session, capture: Capture):
+    result = latest_result(session, capture)
+    if result is None:
+        state = capture_out(session, capture).state
+        raise Problem(404, f"capture {capture.id} has no labelling result yet (it is {state})",
+                      kind="not-labelled")
+    return result
+
+
+@router.get("/captures/{capture_id}/labelled.c3d", response_class=StreamingResponse,
+            responses={200: {"content": {"application/octet-stream": {}},
+                             "description": "the labelled C3D file"}})
+def download_labelled(key: Reader, capture: CaptureDep, session: DbSession, request: Request):
+    """The latest labelled C3D of the capture."""
+    result = _result(session, capture)
+    name = f"{PurePath(capture.file_name).stem}.labelled.c3d"
+    return StreamingResponse(blobs.stream(request.app.state.db, result.labelled_sha256),
+                             media_type="application/octet-stream",
+                             headers={"Content-Disposition": f'attachment; filename="{name}"'})
+
+
+@router.get("/captures/{capture_id}/report")
+def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> dict:
+    """The latest labelling report: per marker how much was labelled and filled, sections."""
+    return _result(session, capture).report
+
+
+@router.get("/captures/{capture_id}/marker-count.png", response_class=Response,
+            responses={200: {"content": {"image/png": {}}, "description": "the plot"}})
+def marker_count_plot(key: Reader, capture: CaptureDep, session: DbSession):
+    """Visible points per frame, with the sections and their seed frames (the paper's Fig. 6)."""
+    report = _result(session, capture).report
+    return Response(_plot(report, capture.file_name), media_type="image/png")
+
+
+def _plot(report: dict, title: str) -> bytes:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    counts = report["point_counts"]
+    figure = Figure(figsize=(10, 3.5), dpi=100)
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    axes.plot(range(len(counts)), counts, color="black", linewidth=0.8, label="visible points")
+    for i, part in enumerate(report["sections"]):
+        if i % 2:
+            axes.axvspan(part["start"], part["stop"], color="0.9", linewidth=0)
+        axes.axvline(part["seed"], color="tab:red", linewidth=0.8,
+                     label="seed frame" if i == 0 else None)
+    axes.set(xlabel="frame", ylabel="points", title=f"{title}: {len(report['sections'])} sections")
+    axes.legend(loc="lower right")
+    figure.tight_layout()
+    output = io.BytesIO()
+    figure.savefig(output, format="png")
+    return output.getvalue()

@@ -1,0 +1,52 @@
+"""Response bodies of sessions, captures and results."""
+from __future__ import annotations
+
+import datetime as dt
+from typing import Literal
+
+from pydantic import Field
+
+from service.jobs.schemas import JobOut
+from service.schemas import Out
+
+CaptureState = Literal["pending", "queued", "scheduled", "running", "labelled", "failed", "cancelled"]
+
+
+class ResultOut(Out):
+    """The latest labelling of a capture, and the model version that made it."""
+
+    id: int
+    model_version_id: int
+    version: int
+    job_id: int
+    created_at: dt.datetime
+
+
+class CaptureOut(Out):
+    """A capture: `pending` waits for the nightly schedule, `labelled` has a result."""
+
+    id: int
+    session_id: int
+    file_name: str
+    sha256: str
+    frames: int
+    rate: float
+    state: CaptureState
+    job: JobOut | None
+    result: ResultOut | None
+
+
+class SessionSummaryOut(Out):
+    id: int
+    marker_set_id: int
+    name: str
+    subject: str | None
+    date: dt.date | None
+    notes: str
+    created_at: dt.datetime
+
+
+class SessionOut(SessionSummaryOut):
+    """A session with its captures and their label jobs."""
+
+    captures: list[CaptureOut] = Field(default_factory=list)

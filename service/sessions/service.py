@@ -1,0 +1,72 @@
+"""Sessions and captures: adding them, and what state a capture is in."""
+from __future__ import annotations
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from service.blobs import service as blobs
+from service.jobs.models import Job
+from service.jobs.queue import enqueue
+from service.registry.models import ModelVersion
+from service.sessions.models import Capture, CaptureSession, LabellingResult
+from service.jobs.schemas import JobOut
+from service.sessions.schemas import CaptureOut, ResultOut, SessionOut, SessionSummaryOut
+from service.uploads import Upload
+
+
+def add_capture(session: Session, lab_session: CaptureSession, upload: Upload, *,
+                label: bool) -> Capture:
+    """Store a capture (flushed) and, with `label`, enqueue its label job in the same
+    transaction; without, it stays pending for the marker set's schedule."""
+    capture = Capture(session_id=lab_session.id, blob_sha256=blobs.store(session, upload.file).sha256,
+                      file_name=upload.name, frames=upload.frames, rate=upload.rate)
+    session.add(capture)
+    session.flush()
+    if label:
+        label_capture(session, capture)
+    return capture
+
+
+def label_capture(session: Session, capture: Capture, model_version_id: int | None = None) -> Job:
+    """Enqueue a label job for the capture (flushed): with the given version, or else with
+    the production version when the job starts."""
+    payload = {"capture_id": capture.id}
+    if model_version_id is not None:
+        payload["model_version_id"] = model_version_id
+    job = enqueue(session, "label", payload)
+    capture.job_id = job.id
+    session.flush()
+    return job
+
+
+def latest_result(session: Session, capture: Capture) -> LabellingResult | None:
+    """The capture's newest labelling result, if any."""
+    query = (select(LabellingResult).where(LabellingResult.capture_id == capture.id)
+             .order_by(LabellingResult.id.desc()).limit(1))
+    return session.scalars(query).first()
+
+
+def capture_out(session: Session, capture: Capture) -> CaptureOut:
+    """The capture as the API shows it, with its state, label job and latest result."""
+    job = session.get(Job, capture.job_id) if capture.job_id else None
+    result = latest_result(session, capture)
+    if job is None:
+        state = "labelled" if result else "pending"
+    else:
+        state = "labelled" if job.state == "succeeded" else job.state
+    result_out = None
+    if result is not None:
+        version = session.get(ModelVersion, result.model_version_id).version
+        result_out = ResultOut(id=result.id, model_version_id=result.model_version_id,
+                               version=version, job_id=result.job_id, created_at=result.created_at)
+    return CaptureOut(id=capture.id, session_id=capture.session_id, file_name=capture.file_name,
+                      sha256=capture.blob_sha256, frames=capture.frames, rate=capture.rate,
+                      state=state, job=JobOut.model_validate(job) if job else None,
+                      result=result_out)
+
+
+def session_out(session: Session, lab_session: CaptureSession) -> SessionOut:
+    """The session with all its captures."""
+    summary = SessionSummaryOut.model_validate(lab_session).model_dump()
+    return SessionOut(**summary,
+                      captures=[capture_out(session, capture) for capture in lab_session.captures])

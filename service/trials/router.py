@@ -1,0 +1,56 @@
+"""`/marker-sets/{id}/trials`: upload and list training trials."""
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, File, Form, UploadFile
+from sqlalchemy import select
+
+from service.deps import DbSession, MarkerSetDep, Operator, Reader
+from service.errors import Problem
+from service.pagination import paginate
+from service.schemas import Limit, Offset, Page
+from service.trials.models import TrainingTrial
+from service.trials.schemas import TrialOut
+from service.trials.service import add_trial, missing_labels
+from service.uploads import read_uploads
+
+router = APIRouter(prefix="/marker-sets/{marker_set_id}/trials", tags=["training trials"])
+
+
+@router.post("", status_code=201, response_model=list[TrialOut])
+def upload_trials(
+    key: Operator,
+    marker_set: MarkerSetDep,
+    session: DbSession,
+    files: Annotated[list[UploadFile], File(description="labelled C3D or TRC files")],
+    subjects: Annotated[list[str] | None, Form(
+        description="one subject name per file, in order (empty: the file's SUBJECTS:NAMES, "
+                    "or else the file name)")] = None,
+):
+    """Upload labelled trials; all are stored or, if any is unusable, none (422)."""
+    subjects = subjects or []
+    if len(subjects) > len(files):
+        raise Problem(422, f"{len(subjects)} subjects for {len(files)} files", kind="invalid-request")
+    uploads = read_uploads(files)
+    lacking = [(u.name, missing) for u in uploads if (missing := missing_labels(marker_set, u))]
+    if lacking:
+        raise Problem(
+            422,
+            "; ".join(f"{name}: lacks markers {', '.join(missing)} of marker set {marker_set.name!r}"
+                      for name, missing in lacking),
+            kind="missing-markers",
+            errors=[{"file": name, "missing": missing} for name, missing in lacking],
+        )
+    names = [s.replace("\x00", "").strip()[:200] or None for s in subjects]
+    names += [None] * (len(uploads) - len(names))
+    return [add_trial(session, marker_set, u, name) for u, name in zip(uploads, names)]
+
+
+@router.get("", response_model=Page[TrialOut])
+def list_trials(key: Reader, marker_set: MarkerSetDep, session: DbSession,
+                limit: Limit = 50, offset: Offset = 0):
+    """The marker set's training trials, oldest first."""
+    query = (select(TrainingTrial).where(TrainingTrial.marker_set_id == marker_set.id)
+             .order_by(TrainingTrial.id))
+    return paginate(session, query, TrialOut, limit, offset)

@@ -1,0 +1,24 @@
+"""Response bodies of training trials."""
+from __future__ import annotations
+
+from datetime import datetime
+
+from pydantic import Field
+
+from service.schemas import Out
+
+
+class TrialOut(Out):
+    """A stored training trial, and which of the marker set's labels it has."""
+
+    id: int
+    marker_set_id: int
+    file_name: str
+    subject: str
+    sha256: str = Field(validation_alias="blob_sha256")
+    frames: int
+    rate: float
+    labels_found: list[str] = Field(validation_alias="labels")
+    labels_missing: list[str] = Field(default_factory=list,
+                                      description="labels of the marker set the file lacks")
+    created_at: datetime

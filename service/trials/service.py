@@ -1,0 +1,43 @@
+"""Adding training trials to a marker set."""
+from __future__ import annotations
+
+from pathlib import PurePath
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from service.blobs import service as blobs
+from service.markersets.models import MarkerSet
+from service.trials.models import TrainingTrial
+from service.uploads import Upload
+
+
+def missing_labels(marker_set: MarkerSet, upload: Upload) -> list[str]:
+    """The marker set's labels that the file lacks."""
+    found = set(upload.labels)
+    return [label for label in marker_set.labels if label not in found]
+
+
+def add_trial(session: Session, marker_set: MarkerSet, upload: Upload,
+              subject: str | None) -> TrainingTrial:
+    """Store a trial (flushed); the same file again gives the trial stored before.
+
+    The subject defaults to the file's SUBJECTS:NAMES, or else the file name.
+    """
+    sha256 = blobs.store(session, upload.file).sha256
+    existing = session.scalars(select(TrainingTrial).where(
+        TrainingTrial.marker_set_id == marker_set.id, TrainingTrial.blob_sha256 == sha256)).first()
+    if existing is not None:
+        return existing
+    trial = TrainingTrial(
+        marker_set_id=marker_set.id,
+        blob_sha256=sha256,
+        file_name=upload.name,
+        subject=subject or upload.subject or PurePath(upload.name).stem,
+        labels=upload.labels,
+        frames=upload.frames,
+        rate=upload.rate,
+    )
+    session.add(trial)
+    session.flush()
+    return trial

@@ -1,0 +1,79 @@
+"""Uploaded files: read and checked before anything is stored, and the request size limit."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import PurePath
+from typing import BinaryIO
+
+from fastapi import Request, UploadFile
+from starlette.exceptions import HTTPException
+
+from autolabel import TrialError, read_trial
+from service.errors import Problem, problem_response
+
+
+@dataclass
+class Upload:
+    """An uploaded file that reads as a trial, with what the trial says about itself."""
+
+    name: str
+    file: BinaryIO
+    labels: list[str]
+    frames: int
+    rate: float
+    subject: str | None
+
+
+def file_name(upload: UploadFile) -> str:
+    """The upload's file name without folders or NUL characters."""
+    name = PurePath((upload.filename or "").replace("\x00", "").replace("\\", "/")).name
+    return name[:500] or "upload"
+
+
+def read_uploads(files: list[UploadFile]) -> list[Upload]:
+    """Read every file as a trial; if any cannot be read, a 422 names each such file."""
+    uploads, errors = [], []
+    for upload in files:
+        name = file_name(upload)
+        upload.file.seek(0)
+        try:
+            trial = read_trial(name, upload.file.read())
+        except TrialError as error:
+            errors.append({"file": name, "message": str(error)})
+            continue
+        uploads.append(Upload(name, upload.file, trial.labels, trial.n_frames, float(trial.rate),
+                              trial.subject))
+    if errors:
+        raise Problem(422, "; ".join(e["message"] for e in errors), kind="invalid-file",
+                      errors=errors)
+    return uploads
+
+
+class BodyLimit:
+    """ASGI middleware: a request body over `max_bytes` gets 413, by its Content-Length or as
+    soon as that many bytes have arrived."""
+
+    def __init__(self, app, max_bytes: int):
+        self.app, self.max_bytes = app, max_bytes
+
+    def _message(self) -> str:
+        return f"the upload exceeds the limit of {self.max_bytes:,} bytes"
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope["headers"]).get(b"content-length", b"")
+        if length.isdigit() and int(length) > self.max_bytes:
+            response = problem_response(Request(scope), 413, self._message(), kind="too-large")
+            return await response(scope, receive, send)
+        received = 0
+
+        async def counted():
+            nonlocal received
+            message = await receive()
+            received += len(message.get("body", b""))
+            if received > self.max_bytes:
+                raise HTTPException(413, self._message())
+            return message
+
+        await self.app(scope, counted, send)
