@@ -130,3 +130,98 @@ def wait_for():
     """`wait_for(condition, timeout, what=...)` polls `condition()` until it returns something
     truthy and returns that; the test fails on timeout."""
     return _wait_for
+
+
+class ApiServer:
+    """A real `autolabel serve` (uvicorn) on a free port of 127.0.0.1."""
+
+    def __init__(self, database_url: str, log_path, **settings: str):
+        import socket
+
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            port = probe.getsockname()[1]
+        self.url = f"http://127.0.0.1:{port}"
+        self.log_path = log_path
+        self._log = open(log_path, "ab")
+        env = {**os.environ, **settings, "AUTOLABEL_DATABASE_URL": database_url}
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+            env=env, stdout=self._log, stderr=subprocess.STDOUT,
+        )
+
+    def wait_until_up(self, timeout: float = 60) -> None:
+        import httpx
+
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                pytest.fail(f"autolabel serve exited:\n{self.log_path.read_text()}")
+            try:
+                if httpx.get(f"{self.url}/api/v1/health", timeout=2).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.2)
+        pytest.fail(f"autolabel serve did not answer within {timeout}s")
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(15)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+
+
+@pytest.fixture
+def start_api_server(tmp_path):
+    """Start real API servers with `start_api_server(database_url, **env)`; each is stopped
+    at the end of the test."""
+    servers: list[ApiServer] = []
+
+    def start(database_url: str, **settings: str) -> ApiServer:
+        servers.append(ApiServer(database_url, tmp_path / f"serve-{len(servers)}.log", **settings))
+        servers[-1].wait_until_up()
+        return servers[-1]
+
+    yield start
+    for server in servers:
+        server.stop()
+
+
+@pytest.fixture
+def api_server(database_url, start_api_server):
+    """A running API server on the fresh test database."""
+    return start_api_server(database_url)
+
+
+@pytest.fixture
+def api_keys(db) -> dict[str, str]:
+    """A live API key secret per role: {"admin": ..., "operator": ..., "reader": ...}."""
+    from service.auth.service import create_key
+
+    with db.transaction() as session:
+        return {role: create_key(session, f"test {role}", role)[1]
+                for role in ("admin", "operator", "reader")}
+
+
+@pytest.fixture
+def api(api_server, api_keys):
+    """`api(role)` is an httpx client of the running server with that role's key
+    (`api(None)`: without a key)."""
+    import httpx
+
+    clients = []
+
+    def client(role: str | None = "admin") -> httpx.Client:
+        headers = {"Authorization": f"Bearer {api_keys[role]}"} if role else {}
+        clients.append(httpx.Client(base_url=f"{api_server.url}/api/v1", headers=headers,
+                                    timeout=60))
+        return clients[-1]
+
+    yield client
+    for c in clients:
+        c.close()
