@@ -6,6 +6,7 @@ from contextlib import asynccontextmanager
 from datetime import timedelta
 
 from fastapi import APIRouter, FastAPI, Request
+from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy import text
@@ -13,7 +14,7 @@ from sqlalchemy.exc import DBAPIError
 
 from service.auth.router import router as keys
 from service.db import Database
-from service.errors import ProblemDetail, install_handlers
+from service.errors import document_problems, install_handlers
 from service.jobs import workers
 from service.jobs.router import router as jobs
 from service.markersets.router import router as marker_sets
@@ -66,9 +67,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Train a model per marker set from labelled trials, upload sessions of "
                     "unlabelled captures, download them labelled. Send an API key as "
                     "`Authorization: Bearer <key>` (`autolabel keys create`).",
-        responses={code: {"model": ProblemDetail, "description": phrase} for code, phrase in (
-            (401, "no or unknown API key"), (403, "the key's role may not do this"),
-            (404, "not found"), (422, "invalid request or file"))},
     )
     app.state.settings = settings
     app.state.db = Database(settings.database_url, settings.sqlite_busy_timeout_seconds)
@@ -76,4 +74,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (health, marker_sets, trials, models, sessions, jobs, keys):
         app.include_router(router, prefix="/api/v1")
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            app.openapi_schema = document_problems(get_openapi(
+                title=app.title, version=app.version, summary=app.summary,
+                description=app.description, routes=app.routes))
+        return app.openapi_schema
+
+    app.openapi = openapi
     return app

@@ -37,6 +37,32 @@ class Problem(Exception):
         self.headers = headers
 
 
+_MEANINGS = {
+    401: "no API key, or an unknown or revoked one",
+    403: "the key's role may not do this",
+    404: "no such resource",
+    409: "conflicts with the resource's state",
+    413: "the upload is over the size limit",
+    422: "invalid request, or a file that cannot be used",
+}
+
+
+def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI `responses` for these problem status codes."""
+    return {code: {"model": ProblemDetail, "description": _MEANINGS[code]} for code in codes}
+
+
+def document_problems(schema: dict[str, Any]) -> dict[str, Any]:
+    """Move the problem responses of an OpenAPI schema to `application/problem+json`."""
+    reference = {"$ref": "#/components/schemas/ProblemDetail"}
+    for operation in (op for path in schema["paths"].values() for op in path.values()):
+        for response in operation.get("responses", {}).values():
+            content = response.get("content", {})
+            if content.get("application/json", {}).get("schema") == reference:
+                content[PROBLEM_JSON] = content.pop("application/json")
+    return schema
+
+
 def not_found(what: str, key: object) -> Problem:
     """The problem for a path id that names nothing."""
     return Problem(404, f"{what} {key} does not exist", kind="not-found")

@@ -8,10 +8,11 @@ from service.auth import service as keys
 from service.auth.models import ApiKey
 from service.auth.schemas import KeyCreate, KeyOut, NewKeyOut
 from service.deps import Admin, ApiKeyDep, DbSession
+from service.errors import problems
 from service.pagination import paginate
 from service.schemas import Limit, Offset, Page
 
-router = APIRouter(prefix="/keys", tags=["API keys"])
+router = APIRouter(prefix="/keys", tags=["API keys"], responses=problems(401, 403, 422))
 
 
 @router.post("", status_code=201, response_model=NewKeyOut)
@@ -27,7 +28,7 @@ def list_keys(key: Admin, session: DbSession, limit: Limit = 50, offset: Offset 
     return paginate(session, select(ApiKey).order_by(ApiKey.id), KeyOut, limit, offset)
 
 
-@router.delete("/{key_id}", response_model=KeyOut)
+@router.delete("/{key_id}", response_model=KeyOut, responses=problems(404))
 def revoke_key(key: Admin, revoked: ApiKeyDep) -> ApiKey:
     """Revoke a key; it stops working at once."""
     keys.revoke(revoked)

@@ -5,14 +5,14 @@ from fastapi import APIRouter
 from sqlalchemy import select
 
 from service.deps import DbSession, JobDep, Operator, Reader
-from service.errors import Problem
+from service.errors import Problem, problems
 from service.jobs.models import Job
 from service.jobs.queue import cancel
 from service.jobs.schemas import JobOut, State
 from service.pagination import paginate
 from service.schemas import Limit, Name, Offset, Page
 
-router = APIRouter(prefix="/jobs", tags=["jobs"])
+router = APIRouter(prefix="/jobs", tags=["jobs"], responses=problems(401, 403, 422))
 
 
 @router.get("", response_model=Page[JobOut])
@@ -27,13 +27,13 @@ def list_jobs(key: Reader, session: DbSession, state: State | None = None,
     return paginate(session, query, JobOut, limit, offset)
 
 
-@router.get("/{job_id}", response_model=JobOut)
+@router.get("/{job_id}", response_model=JobOut, responses=problems(404))
 def get_job(key: Reader, job: JobDep) -> Job:
     """One job."""
     return job
 
 
-@router.post("/{job_id}/cancel", response_model=JobOut)
+@router.post("/{job_id}/cancel", response_model=JobOut, responses=problems(404, 409))
 def cancel_job(key: Operator, job: JobDep, session: DbSession) -> Job:
     """Cancel a job: a waiting one never starts, a running one stops at its next progress point."""
     if not cancel(session, job):

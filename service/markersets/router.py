@@ -5,16 +5,16 @@ from fastapi import APIRouter
 from sqlalchemy import select
 
 from service.deps import Admin, DbSession, MarkerSetDep, Reader
-from service.errors import Problem
+from service.errors import Problem, problems
 from service.markersets.models import MarkerSet
 from service.markersets.schemas import MarkerSetCreate, MarkerSetOut
 from service.pagination import paginate
 from service.schemas import Limit, Offset, Page
 
-router = APIRouter(prefix="/marker-sets", tags=["marker sets"])
+router = APIRouter(prefix="/marker-sets", tags=["marker sets"], responses=problems(401, 403, 422))
 
 
-@router.post("", status_code=201, response_model=MarkerSetOut)
+@router.post("", status_code=201, response_model=MarkerSetOut, responses=problems(409))
 def create_marker_set(key: Admin, body: MarkerSetCreate, session: DbSession) -> MarkerSet:
     """Create a marker set (admin)."""
     if session.scalar(select(MarkerSet.id).where(MarkerSet.name == body.name)) is not None:
@@ -31,7 +31,7 @@ def list_marker_sets(key: Reader, session: DbSession, limit: Limit = 50, offset:
     return paginate(session, select(MarkerSet).order_by(MarkerSet.id), MarkerSetOut, limit, offset)
 
 
-@router.get("/{marker_set_id}", response_model=MarkerSetOut)
+@router.get("/{marker_set_id}", response_model=MarkerSetOut, responses=problems(404))
 def get_marker_set(key: Reader, marker_set: MarkerSetDep) -> MarkerSet:
     """One marker set."""
     return marker_set

@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
 from service.schemas import Label, Name, Out, Text
+
+Link = Annotated[list[Label], Field(min_length=2, max_length=2, description="two labels")]
 
 
 class MarkerSetCreate(BaseModel):
@@ -16,7 +18,7 @@ class MarkerSetCreate(BaseModel):
     labels: list[Label] = Field(min_length=3, max_length=500)
     vertical_axis: Literal["x", "y", "z"] | None = Field(
         None, description="the lab's vertical axis; detected from the data when left out")
-    links: list[tuple[Label, Label]] = Field(default_factory=list, max_length=2000,
+    links: list[Link] = Field(default_factory=list, max_length=2000,
                                              description="label pairs drawn as segments")
     description: Text = ""
 
@@ -43,6 +45,6 @@ class MarkerSetOut(Out):
     name: str
     labels: list[str]
     vertical_axis: Literal["x", "y", "z"] | None
-    links: list[tuple[str, str]]
+    links: list[list[str]]
     description: str
     created_at: datetime

@@ -5,7 +5,7 @@ from fastapi import APIRouter
 from sqlalchemy import select
 
 from service.deps import DbSession, MarkerSetDep, Operator, Reader
-from service.errors import Problem
+from service.errors import Problem, problems
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
 from service.jobs.schemas import JobOut
@@ -15,7 +15,8 @@ from service.registry.schemas import ModelVersionOut, TrainRequest
 from service.schemas import Limit, Offset, Page
 from service.trials.models import TrainingTrial
 
-router = APIRouter(prefix="/marker-sets/{marker_set_id}/models", tags=["models"])
+router = APIRouter(prefix="/marker-sets/{marker_set_id}/models", tags=["models"],
+                   responses=problems(401, 403, 404, 422))
 
 
 @router.post("", status_code=202, response_model=JobOut)

@@ -16,9 +16,8 @@ class TrainParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    grid: tuple[Annotated[int, Field(ge=1, le=16)], Annotated[int, Field(ge=1, le=16)],
-                Annotated[int, Field(ge=1, le=16)]] | None = Field(
-        None, description="sensors along the box's x, y, z")
+    grid: list[Annotated[int, Field(ge=1, le=16)]] | None = Field(
+        None, min_length=3, max_length=3, description="sensors along the box's x, y, z")
     hidden: list[Annotated[int, Field(ge=1, le=4096)]] | None = Field(None, min_length=1, max_length=8)
     epochs: int | None = Field(None, ge=1, le=10_000)
     batch_size: int | None = Field(None, ge=1, le=65_536)

@@ -13,7 +13,7 @@ from sqlalchemy import select
 
 from service.blobs import service as blobs
 from service.deps import CaptureDep, DbSession, MarkerSetDep, Operator, Reader, SessionDep
-from service.errors import Problem
+from service.errors import Problem, problems
 from service.pagination import paginate
 from service.registry import service as registry
 from service.schemas import Limit, Name, Offset, Page, Text
@@ -22,10 +22,11 @@ from service.sessions.schemas import CaptureOut, SessionOut, SessionSummaryOut
 from service.sessions.service import add_capture, capture_out, latest_result, session_out
 from service.uploads import read_uploads
 
-router = APIRouter(tags=["sessions and captures"])
+router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422))
 
 
-@router.post("/marker-sets/{marker_set_id}/sessions", status_code=201, response_model=SessionOut)
+@router.post("/marker-sets/{marker_set_id}/sessions", status_code=201, response_model=SessionOut,
+             responses=problems(409, 413))
 def upload_session(
     key: Operator,
     marker_set: MarkerSetDep,

@@ -7,7 +7,7 @@ from fastapi import APIRouter, File, Form, UploadFile
 from sqlalchemy import select
 
 from service.deps import DbSession, MarkerSetDep, Operator, Reader
-from service.errors import Problem
+from service.errors import Problem, problems
 from service.pagination import paginate
 from service.schemas import Limit, Offset, Page
 from service.trials.models import TrainingTrial
@@ -15,10 +15,11 @@ from service.trials.schemas import TrialOut
 from service.trials.service import add_trial, missing_labels
 from service.uploads import read_uploads
 
-router = APIRouter(prefix="/marker-sets/{marker_set_id}/trials", tags=["training trials"])
+router = APIRouter(prefix="/marker-sets/{marker_set_id}/trials", tags=["training trials"],
+                   responses=problems(401, 403, 404, 422))
 
 
-@router.post("", status_code=201, response_model=list[TrialOut])
+@router.post("", status_code=201, response_model=list[TrialOut], responses=problems(413))
 def upload_trials(
     key: Operator,
     marker_set: MarkerSetDep,
