@@ -5,33 +5,106 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 
-def gaps(present: np.ndarray) -> list[tuple[int, int]]:
-    """Runs of missing samples `[(start, stop), ...]` (stop exclusive) between present ones."""
+def gaps(present: np.ndarray, edges: bool = False) -> list[tuple[int, int]]:
+    """Runs of missing samples `[(start, stop), ...]` (stop exclusive) between present ones.
+
+    With `edges`, also the runs before the first and after the last present sample.
+    """
     edge = np.diff(np.concatenate([[1], present.astype(np.int8), [1]]))
     starts, stops = np.flatnonzero(edge == -1), np.flatnonzero(edge == 1)
-    return [(a, b) for a, b in zip(starts, stops) if a > 0 and b < len(present)]
+    return [(a, b) for a, b in zip(starts, stops) if edges or (a > 0 and b < len(present))]
 
 
-def spline_fill(track: np.ndarray, max_frames: int, context: int = 10) -> tuple[np.ndarray, list[tuple[int, int]], list[tuple[int, int]]]:
-    """Fill the gaps of one trajectory `[F, 3]` no longer than `max_frames` with a cubic spline.
+def spline_fill(track: np.ndarray, start: int, stop: int, context: int = 10) -> np.ndarray | None:
+    """Positions of one trajectory `[F, 3]` over the gap `[start, stop)` from a cubic spline.
 
-    The spline runs through up to `context` samples on each side of the gap; nothing is
-    extrapolated before the first or after the last sample. Returns the filled trajectory,
-    the gaps filled and the gaps left.
+    The spline runs through up to `context` samples on each side; a gap at the start or end
+    of the trajectory is never extrapolated (None).
     """
     present = ~np.isnan(track[:, 0])
-    filled, left = [], []
-    out = track.copy()
-    for start, stop in gaps(present):
-        if stop - start > max_frames:
-            left.append((int(start), int(stop)))
-            continue
-        before = np.flatnonzero(present[max(0, start - context) : start]) + max(0, start - context)
-        after = np.flatnonzero(present[stop : stop + context]) + stop
-        known = np.concatenate([before, after])
-        if len(known) < 2:
-            left.append((int(start), int(stop)))
-            continue
-        out[start:stop] = CubicSpline(known, track[known], bc_type="natural")(np.arange(start, stop))
-        filled.append((int(start), int(stop)))
-    return out, filled, left
+    before = np.flatnonzero(present[max(0, start - context) : start]) + max(0, start - context)
+    after = np.flatnonzero(present[stop : stop + context]) + stop
+    if not len(before) or not len(after) or len(before) + len(after) < 2:
+        return None
+    known = np.concatenate([before, after])
+    return CubicSpline(known, track[known], bc_type="natural")(np.arange(start, stop))
+
+
+def fill_gaps(points: np.ndarray, max_frames: int) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Fill every marker's gaps of at most `max_frames` in `[F, M, 3]`, choosing the method per gap.
+
+    A gap is carried by the marker's rigid donors where they are seen throughout it, else
+    bridged by a cubic spline. Returns the filled points, the filled mask `[F, M]` and, per
+    marker index, the gaps filled `(start, stop, method)` and the gaps left `(start, stop)`.
+    """
+    out = points.copy()
+    filled = np.zeros(points.shape[:2], dtype=bool)
+    donors = rigid_donors(points)
+    report = {}
+    for m in range(points.shape[1]):
+        done, left = [], []
+        for start, stop in gaps(~np.isnan(points[:, m, 0])):
+            values, method = None, None
+            if stop - start <= max_frames:
+                values, method = rigid_fill(points[:, m], points[:, donors[m]], start, stop), "rigid"
+                if values is None:
+                    values, method = spline_fill(points[:, m], start, stop), "spline"
+            if values is None:
+                left.append((int(start), int(stop)))
+                continue
+            out[start:stop, m] = values
+            filled[start:stop, m] = True
+            done.append((int(start), int(stop), method))
+        report[m] = {"filled": done, "left": left}
+    return out, filled, report
+
+
+def rigid_predictions(points: np.ndarray) -> np.ndarray:
+    """Where every missing marker of `[F, M, 3]` should be, carried by its rigid donors (NaN if unknown)."""
+    out = np.full(points.shape, np.nan)
+    donors = rigid_donors(points)
+    for m in range(points.shape[1]):
+        for start, stop in gaps(~np.isnan(points[:, m, 0]), edges=True):
+            values = rigid_fill(points[:, m], points[:, donors[m]], start, stop)
+            if values is not None:
+                out[start:stop, m] = values
+    return out
+
+
+def rigid_donors(points: np.ndarray, count: int = 3) -> np.ndarray:
+    """For every marker, the `count` others whose distance to it varies least `[M, count]`."""
+    sample = points[:: max(1, len(points) // 2000)]
+    d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
+    with np.errstate(invalid="ignore"):
+        spread = np.nanstd(d, axis=0)
+    spread[np.isnan(spread)] = np.inf
+    np.fill_diagonal(spread, np.inf)
+    return np.argsort(spread, axis=1)[:, :count]
+
+
+def rigid_fill(track: np.ndarray, donors: np.ndarray, start: int, stop: int) -> np.ndarray | None:
+    """Positions of one marker over the gap `[start, stop)` carried by its donor markers.
+
+    The donors' rigid motion (Kabsch) from the last frame before the gap, and back from the
+    first frame after it, carries the marker; the two are blended across the gap. `track` is
+    `[F, 3]`, `donors` `[F, D, 3]`. None when the donors are not seen throughout.
+    """
+    ends = [t for t in (start - 1, stop) if 0 <= t < len(track) and not np.isnan(track[t, 0])
+            and not np.isnan(donors[t]).any()]
+    inside = donors[start:stop]
+    if not ends or np.isnan(inside).any():
+        return None
+    estimates = []
+    for t in ends:
+        ref = donors[t]
+        a = ref - ref.mean(axis=0)
+        b = inside - inside.mean(axis=1, keepdims=True)
+        u, _, vt = np.linalg.svd(np.einsum("di,fdj->fij", a, b))
+        sign = np.sign(np.linalg.det(u @ vt))
+        vt[:, -1] *= sign[:, None]
+        rot = u @ vt  # [L, 3, 3], maps reference offsets to gap frames: x @ rot
+        estimates.append((track[t] - ref.mean(axis=0)) @ rot + inside.mean(axis=1))
+    if len(estimates) == 1:
+        return estimates[0]
+    w = (np.arange(stop - start) + 1.0)[:, None] / (stop - start + 1)
+    return (1 - w) * estimates[0] + w * estimates[1]

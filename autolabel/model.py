@@ -8,14 +8,14 @@ import numpy as np
 import torch
 from scipy.optimize import linear_sum_assignment
 
-from autolabel import tracking
-from autolabel.fill import spline_fill
+from autolabel import fill, tracking
 from autolabel.network import MarkerNet, sensor_readings
 from autolabel.normalise import box, centroids, detect_vertical, principal_heading, rotation
 from autolabel.trial import Trial, TrialError
 
 Progress = Callable[[float, str], None]
 FORMAT = "autolabel-model/1"
+MIN_EPOCH = 10_000  # augmented frames per epoch at least, so that small training sets train enough
 
 
 class ModelFileError(TrialError):
@@ -61,6 +61,10 @@ class Labeller:
         max_acceleration: float = 300.0,
         reach: float = 300.0,
         reject_cost: float = 0.8,
+        sure_length: float = 0.2,
+        near_reach: float = 60.0,
+        min_confidence: float = 0.0,
+        review_confidence: float = 0.3,
         max_gap: float = 0.2,
         seed: int = 0,
     ):
@@ -80,6 +84,10 @@ class Labeller:
         self.max_acceleration = max_acceleration
         self.reach = reach
         self.reject_cost = reject_cost
+        self.sure_length = sure_length
+        self.near_reach = near_reach
+        self.min_confidence = min_confidence
+        self.review_confidence = review_confidence
         self.max_gap = max_gap
         self.seed = seed
 
@@ -175,7 +183,7 @@ class Labeller:
         from tqdm import tqdm
 
         generator = torch.Generator().manual_seed(self.seed + 1)
-        steps_per_epoch = max(1, int(np.ceil(len(pool) / self.batch_size)))
+        steps_per_epoch = int(np.ceil(max(len(pool), MIN_EPOCH) / self.batch_size))
         total = self.epochs * steps_per_epoch
         optimiser = torch.optim.AdamW(self.net_.parameters(), lr=self.learning_rate, weight_decay=1e-4)
         schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, max_lr=self.learning_rate, total_steps=total)
@@ -281,16 +289,32 @@ class Labeller:
         gate = self.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
         step(0.2, "tracking")
         fragment = tracking.link(points, tracking.motion_guess(points, estimates), gate, 2 * gate, 2 * self.noise)
-        costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         span = tracking.spans(fragment)
         counts = valid.sum(axis=1)
         parts = tracking.sections(counts)
         seeds = [start + tracking.seed_frame(counts[start:stop], n_markers) for start, stop in parts]
         order = sorted(range(len(seeds)), key=lambda i: -counts[seeds[i]])
         alive = [np.unique(fragment[seeds[i]][fragment[seeds[i]] >= 0]) for i in order]
-        labels = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost)
+        costs = tracking.fragment_costs(points, fragment, estimates, self.reach, estimates, self.reach)
+        labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost)
+        step(0.6, "checking short fragments")
+        sure = (labels >= 0) & (span[:, 1] - span[:, 0] + 1 >= self.sure_length * trial.rate)
+        if (~sure).any():
+            # Short fragments (ghosts, markers seen briefly) are decided again against where the
+            # sure markers' rigid neighbours carry each missing marker.
+            known = _gather(points, fragment, np.where(sure, labels, -1), n_markers)
+            near = fill.rigid_predictions(known)
+            costs = tracking.fragment_costs(points, fragment, near, self.near_reach, estimates, self.reach)
+            again, confidence_again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost,
+                                                             fixed=np.where(sure, labels, -1))
+            labels, confidence = again, np.where(sure, confidence, confidence_again)
+        labels = np.where(confidence >= self.min_confidence, labels, -1)
         step(0.8, "filling gaps")
-        labelled, filled, report_markers = self._assemble(trial, fragment, labels)
+        measured = _gather(points, fragment, labels, n_markers)
+        markers, filled, gap_report = fill.fill_gaps(measured, int(round(self.max_gap * trial.rate)))
+        extra = _unlabelled(points, fragment, labels, span)
+        doubtful = self._doubtful(markers, estimates, filled) | _low_confidence(fragment, labels, confidence,
+                                                                                  self.review_confidence)
         report = {
             "file": trial.name,
             "frames": n_frames,
@@ -300,39 +324,28 @@ class Labeller:
             "heading_degrees": round(float(np.degrees(heading)) % 360, 1),
             "point_counts": counts.tolist(),
             "sections": [{"start": int(a), "stop": int(b), "seed": int(s)} for (a, b), s in zip(parts, seeds)],
-            "markers": report_markers,
+            "markers": {
+                name: {
+                    "labelled": round(float((~np.isnan(measured[:, m, 0])).mean()), 6),
+                    "gaps_filled": [list(g) for g in gap_report[m]["filled"]],
+                    "gaps_left": [list(g) for g in gap_report[m]["left"]],
+                }
+                for m, name in enumerate(self.markers_)
+            },
+            "fragments": [
+                {"label": self.markers_[labels[f]], "start": int(span[f, 0]), "stop": int(span[f, 1]) + 1,
+                 "confidence": round(float(confidence[f]), 3)}
+                for f in np.flatnonzero(labels >= 0)
+            ],
             "unlabelled_fragments": int((labels < 0).sum()),
-            "doubtful_frames": _ranges(self._doubtful(labelled[:, :n_markers], estimates, filled[:, :n_markers])),
+            "doubtful_frames": _ranges(doubtful),
         }
         step(1.0, "labelled")
-        names = self.markers_ + [f"*{i}" for i in range(labelled.shape[1] - n_markers)]
-        out = Trial(names, labelled, trial.rate, trial.first_frame, vertical, trial.name, trial.subject,
-                    filled, trial.source)
+        names = self.markers_ + [f"*{i}" for i in range(extra.shape[1])]
+        all_filled = np.concatenate([filled, np.zeros(extra.shape[:2], dtype=bool)], axis=1)
+        out = Trial(names, np.concatenate([markers, extra], axis=1), trial.rate, trial.first_frame, vertical,
+                    trial.name, trial.subject, all_filled, trial.source)
         return out, report
-
-    def _assemble(self, trial: Trial, fragment: np.ndarray, labels: np.ndarray):
-        """Labelled points `[F, M + U, 3]` (markers, then unlabelled points), filled mask, per-marker report."""
-        points = trial.points
-        n_frames, n_markers = len(points), len(self.markers_)
-        frames, slots = np.nonzero(fragment >= 0)
-        label = labels[fragment[frames, slots]]
-        marked = label >= 0
-        out = np.full((n_frames, n_markers, 3), np.nan)
-        out[frames[marked], label[marked]] = points[frames[marked], slots[marked]]
-        column = _pack(tracking.spans(fragment), labels < 0)
-        extra = np.full((n_frames, int(column.max()) + 1 if (column >= 0).any() else 0, 3), np.nan)
-        free = ~marked
-        extra[frames[free], column[fragment[frames[free], slots[free]]]] = points[frames[free], slots[free]]
-        filled = np.zeros((n_frames, n_markers + extra.shape[1]), dtype=bool)
-        report = {}
-        max_frames = int(round(self.max_gap * trial.rate))
-        for m, name in enumerate(self.markers_):
-            measured = ~np.isnan(out[:, m, 0])
-            out[:, m], done, left = spline_fill(out[:, m], max_frames)
-            for a, b in done:
-                filled[a:b, m] = True
-            report[name] = {"labelled": round(float(measured.mean()), 6), "gaps_filled": done, "gaps_left": left}
-        return np.concatenate([out, extra], axis=1), filled, report
 
     def _doubtful(self, labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray) -> np.ndarray:
         """Frames where a measured label lies farther than `reach` from the network's estimate."""
@@ -381,6 +394,32 @@ class Labeller:
 def _turn(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     """`points @ matrix` for `[..., 3]` points, as one 2-D product."""
     return (points.reshape(-1, 3) @ matrix).reshape(points.shape)
+
+
+def _gather(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
+    """Marker trajectories `[F, M, 3]` from the fragments' labels (NaN where a marker has no point)."""
+    frames, slots = np.nonzero(fragment >= 0)
+    label = labels[fragment[frames, slots]]
+    keep = label >= 0
+    out = np.full((len(points), n_markers, 3), np.nan)
+    out[frames[keep], label[keep]] = points[frames[keep], slots[keep]]
+    return out
+
+
+def _unlabelled(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray) -> np.ndarray:
+    """The points of unlabelled fragments `[F, U, 3]`, packed into as few columns as never overlap."""
+    column = _pack(span, labels < 0)
+    frames, slots = np.nonzero(fragment >= 0)
+    keep = labels[fragment[frames, slots]] < 0
+    extra = np.full((len(points), int(column.max()) + 1 if (column >= 0).any() else 0, 3), np.nan)
+    extra[frames[keep], column[fragment[frames[keep], slots[keep]]]] = points[frames[keep], slots[keep]]
+    return extra
+
+
+def _low_confidence(fragment: np.ndarray, labels: np.ndarray, confidence: np.ndarray, level: float) -> np.ndarray:
+    """Frames `[F]` holding a labelled fragment whose confidence is below `level`."""
+    doubtful = (labels >= 0) & (confidence < level)
+    return (np.where(fragment >= 0, doubtful[np.maximum(fragment, 0)], False)).any(axis=1)
 
 
 def _pack(span: np.ndarray, chosen: np.ndarray) -> np.ndarray:

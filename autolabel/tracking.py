@@ -113,14 +113,19 @@ def _two_smallest(values):  # pragma: no cover - compiled
     return index, best, second
 
 
-def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarray, reach: float) -> np.ndarray:
-    """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame."""
-    return _fragment_costs(points, fragment, estimates, reach, int(fragment.max()) + 1)
+def fragment_costs(points: np.ndarray, fragment: np.ndarray, near: np.ndarray, near_reach: float,
+                   far: np.ndarray, far_reach: float) -> np.ndarray:
+    """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame.
+
+    `d` is the distance to the marker's position in `near` where that has one (not NaN), else
+    to its position in `far`, each with its own reach (mm).
+    """
+    return _fragment_costs(points, fragment, near, near_reach, far, far_reach, int(fragment.max()) + 1)
 
 
 @njit(cache=True)
-def _fragment_costs(points, fragment, estimates, reach, n_fragments):  # pragma: no cover - compiled
-    total = np.zeros((n_fragments, estimates.shape[1]))
+def _fragment_costs(points, fragment, near, near_reach, far, far_reach, n_fragments):  # pragma: no cover
+    total = np.zeros((n_fragments, far.shape[1]))
     length = np.zeros(n_fragments)
     for t in range(points.shape[0]):
         for j in range(points.shape[1]):
@@ -128,8 +133,11 @@ def _fragment_costs(points, fragment, estimates, reach, n_fragments):  # pragma:
             if f < 0:
                 continue
             length[f] += 1
-            for m in range(estimates.shape[1]):
-                total[f, m] += min(_squared(points[t, j], estimates[t, m]) / reach**2, 1.0)
+            for m in range(far.shape[1]):
+                if np.isnan(near[t, m, 0]):
+                    total[f, m] += min(_squared(points[t, j], far[t, m]) / far_reach**2, 1.0)
+                else:
+                    total[f, m] += min(_squared(points[t, j], near[t, m]) / near_reach**2, 1.0)
     for f in range(n_fragments):
         total[f] /= max(length[f], 1.0)
     return total
@@ -180,25 +188,34 @@ def seed_frame(counts: np.ndarray, n_markers: int) -> int:
 
 
 def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], n_frames: int,
-                  threshold: float) -> np.ndarray:
-    """A label for every fragment (-1: none) with no label on two fragments at once.
+                  threshold: float, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A label for every fragment (-1: none), with no label on two fragments at once, and its confidence.
 
-    First, at each seed frame, the fragments alive there are assigned optimally (Hungarian);
-    then every other fragment, longest first, takes its cheapest label free over its span.
-    A fragment whose cheapest free label costs more than `threshold` stays unlabelled.
+    Fragments with a `fixed` label (>= 0) keep it. Then, at each seed frame, the fragments
+    alive there are assigned optimally (Hungarian); then every other fragment, longest first,
+    takes its cheapest label free over its whole span. A fragment whose cheapest free label
+    costs more than `threshold` stays unlabelled. Confidence is 1 - cost / (next free cost),
+    the next free cost being at most `threshold`.
     """
     n_fragments, n_markers = costs.shape
-    label = np.full(n_fragments, -1)
-    decided = np.zeros(n_fragments, dtype=bool)
+    label = np.full(n_fragments, -1) if fixed is None else fixed.copy()
+    confidence = np.zeros(n_fragments)
+    decided = label >= 0
     occupied = np.zeros((n_markers, n_frames), dtype=bool)
 
     def free(f: int) -> np.ndarray:
         return ~occupied[:, span[f, 0] : span[f, 1] + 1].any(axis=1)
 
-    def take(f: int, m: int) -> None:
+    def take(f: int, m: int, row: np.ndarray) -> None:
         label[f] = m
+        others = np.delete(row, m)
+        runner_up = min(threshold, others.min()) if len(others) else threshold
+        confidence[f] = float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
         occupied[m, span[f, 0] : span[f, 1] + 1] = True
 
+    for f in np.flatnonzero(decided):
+        occupied[label[f], span[f, 0] : span[f, 1] + 1] = True
+        confidence[f] = 1.0
     for alive in seeds:
         todo = alive[~decided[alive]]
         if not len(todo):
@@ -208,7 +225,7 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
         rows, cols = linear_sum_assignment(padded)
         for r, c in zip(rows, cols):
             if c < n_markers and cost[r, c] <= threshold:
-                take(todo[r], c)
+                take(todo[r], c, cost[r])
         decided[todo] = True
     lengths = span[:, 1] - span[:, 0]
     for f in np.argsort(-lengths, kind="stable"):
@@ -217,5 +234,5 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
         cost = np.where(free(f), costs[f], UNREACHABLE)
         m = int(np.argmin(cost))
         if cost[m] <= threshold:
-            take(f, m)
-    return label
+            take(f, m, cost)
+    return label, confidence

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from autolabel import Labeller, ModelFileError, TrialError, read_trial, tracking
-from autolabel.fill import spline_fill
+from autolabel.fill import fill_gaps, rigid_donors, rigid_fill, spline_fill
 from autolabel.normalise import detect_vertical, rotation
 from autolabel.simulate import score, simulate_capture
 
@@ -47,16 +47,36 @@ def test_sections_split_at_local_minima_and_seed_in_the_longest_complete_run():
     assert tracking.seed_frame(np.array([3, 4, 4, 4, 2]), 5) == 2  # no complete frame: the most points
 
 
-def test_spline_fills_short_gaps_only_and_never_extrapolates(running):
-    track = running("subject04", 3).points[:, 0].copy()
-    truth = track.copy()
-    track[100:110] = np.nan  # 0.1 s: filled
-    track[200:260] = np.nan  # 0.6 s: left
-    track[:5] = np.nan  # before the first sample: left
-    filled, done, left = spline_fill(track, max_frames=20)
-    assert done == [(100, 110)] and left == [(200, 260)]
-    assert np.nanmax(np.abs(filled[100:110] - truth[100:110])) < 10.0
-    assert np.isnan(filled[:5]).all() and np.isnan(filled[200:260]).all()
+def test_gaps_are_filled_up_to_the_maximum_and_never_extrapolated(running):
+    trial = running("subject04", 3)
+    truth = trial.points
+    points = truth.copy()
+    points[100:110, 0] = np.nan  # 0.1 s: filled
+    points[200:260, 0] = np.nan  # 0.6 s: left
+    points[:5, 1] = np.nan  # before the first sample: left
+    filled, mask, report = fill_gaps(points, max_frames=20)
+    assert report[0] == {"filled": [(100, 110, "rigid")], "left": [(200, 260)]}
+    assert report[1] == {"filled": [], "left": []}
+    assert np.abs(filled[100:110, 0] - truth[100:110, 0]).max() < 20.0
+    assert mask[100:110, 0].all() and mask.sum() == 10
+    assert np.isnan(filled[200:260, 0]).all() and np.isnan(filled[:5, 1]).all()
+
+
+def test_spline_bridges_a_gap_and_refuses_to_extrapolate(running):
+    track = running("subject04", 3).points[:, 5]
+    values = spline_fill(track, 100, 105)
+    assert np.abs(values - track[100:105]).max() < 10.0
+    hidden = track.copy()
+    hidden[:10] = np.nan
+    assert spline_fill(hidden, 0, 10) is None
+
+
+def test_rigid_fill_follows_the_donors(running):
+    points = running("subject08", 5).points
+    donors = rigid_donors(points)
+    m = 0
+    values = rigid_fill(points[:, m], points[:, donors[m]], 200, 230)
+    assert values is not None and np.linalg.norm(values - points[200:230, m], axis=-1).mean() < 20.0
 
 
 def test_rectification_keeps_every_marker_in_one_fragment(model, running):
