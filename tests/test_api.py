@@ -161,3 +161,10 @@ def test_the_upload_limit(database_url, start_api_server, api_keys, running):
     response = httpx.post(f"{server.url}/api/v1/marker-sets/1/trials", files=files,
                           headers=headers, timeout=30)
     assert response.status_code == 413 and "100,000 bytes" in response.json()["detail"]
+
+
+def test_training_parameters_are_the_labellers():
+    from autolabel import Labeller
+    from service.registry.schemas import TrainParams
+
+    assert set(TrainParams.model_fields) <= set(Labeller().get_params()) - {"markers", "vertical"}

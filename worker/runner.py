@@ -104,19 +104,19 @@ class Worker:
             try:
                 self.queue.complete(lease, self.handlers[lease.kind](context))
                 log.info("%s: succeeded in %.2fs", job, time.monotonic() - started)
-            except (LeaseLost, Released):
+            except LeaseLost:
                 raise
+            except Released:
+                self.queue.release(lease)
+                log.info("%s: released (worker stopping)", job)
             except (TrialError, JobError) as error:
                 self.queue.fail(lease, str(error), permanent=True)
-                log.warning("%s: failed (bad input): %s", job, error)
+                log.warning("%s: failed, not retried: %s", job, error)
             except Exception as error:
                 state = self.queue.fail(lease, f"{type(error).__name__}: {error}")
                 log.warning("%s: attempt %d: %s: %s -> %s", job, lease.attempt,
                             type(error).__name__, error, state)
                 log.debug("%s", traceback.format_exc())
-        except Released:
-            self.queue.release(lease)
-            log.info("%s: released (worker stopping)", job)
         except LeaseLost:
             log.warning("%s: lease lost (cancelled or expired); nothing written", job)
         finally:
