@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
@@ -17,8 +17,12 @@ from service.auth.models import ApiKey
 from service.errors import Problem, not_found
 from service.jobs.models import Job
 from service.markersets.models import MarkerSet
-from service.schemas import Id
 from service.sessions.models import Capture, CaptureSession
+
+
+Id = Annotated[int, Path(ge=1, le=2**31 - 1, description="id of the resource")]
+Limit = Annotated[int, Query(ge=1, le=500, description="items per page")]
+Offset = Annotated[int, Query(ge=0, le=2**31 - 1, description="items to skip")]
 
 
 def _session(request: Request) -> Iterator[Session]:

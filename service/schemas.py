@@ -1,17 +1,13 @@
-"""Schema pieces shared by the API's resources: text without NUL, ids, pages."""
+"""Schema pieces shared by the API's resources: text without NUL, pages."""
 from __future__ import annotations
 
 from typing import Annotated, Generic, TypeVar
 
-from fastapi import Path, Query
 from pydantic import BaseModel, ConfigDict, StringConstraints
 
 Text = Annotated[str, StringConstraints(max_length=10_000, pattern=r"^[^\x00]*$")]
 Name = Annotated[str, StringConstraints(min_length=1, max_length=200, pattern=r"^[^\x00]*$")]
 Label = Annotated[str, StringConstraints(min_length=1, max_length=100, pattern=r"^[^\x00]*$")]
-Id = Annotated[int, Path(ge=1, le=2**31 - 1, description="id of the resource")]
-Limit = Annotated[int, Query(ge=1, le=500, description="items per page")]
-Offset = Annotated[int, Query(ge=0, le=2**31 - 1, description="items to skip")]
 
 T = TypeVar("T")
 

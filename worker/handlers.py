@@ -12,6 +12,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import select
@@ -23,6 +24,7 @@ from service.jobs.queue import Lease, Save
 from service.markersets.models import MarkerSet
 from service.registry import service as registry
 from service.registry.models import ModelVersion
+from service.schedules import service as schedules
 from service.sessions.models import Capture, LabellingResult
 from service.trials.models import TrainingTrial
 
@@ -134,6 +136,21 @@ def label(context: JobContext) -> Save:
         session.add(result)
         session.flush()
         return {"result_id": result.id, "model_version_id": version.id, "version": version.version}
+
+    return save
+
+
+@handles("schedule-tick")
+def schedule_tick(context: JobContext) -> Save:
+    """Run a schedule for one fire time: payload `schedule_id`, `fire_at` (ISO 8601). The run
+    and its label jobs are written with the tick's success; a fire time runs once."""
+    schedule_id, fire_at = context.payload["schedule_id"], datetime.fromisoformat(context.payload["fire_at"])
+
+    def save(session) -> dict[str, Any]:
+        made = schedules.run(session, schedule_id, fire_at, context.lease.job_id)
+        if made is None:
+            return {"schedule_run_id": None, "label_job_ids": []}
+        return {"schedule_run_id": made.id, "label_job_ids": made.label_job_ids}
 
     return save
 

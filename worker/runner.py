@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 from sqlalchemy.exc import DBAPIError
 
 from autolabel.trial import TrialError
-from service.db import Database
+from service.db import Database, utcnow
 from service.jobs import workers
 from service.jobs.queue import Lease, LeaseLost, Queue
+from service.schedules import service as schedules
 from service.settings import Settings
 from worker.handlers import Handler, JobContext, JobError
 
@@ -65,16 +66,17 @@ class Worker:
         log.info("worker %s started", self.name)
         heartbeat = threading.Thread(target=self._heartbeat, name="heartbeat", daemon=True)
         heartbeat.start()
-        next_reap = 0.0
+        next_chores = 0.0
         try:
             while not self._stopping.is_set():
                 if self.parent_pid is not None and os.getppid() != self.parent_pid:
                     log.warning("worker %s: pool process gone, stopping", self.name)
                     break
                 try:
-                    if time.monotonic() >= next_reap:
+                    if time.monotonic() >= next_chores:
                         self._reap()
-                        next_reap = time.monotonic() + self.settings.heartbeat_seconds
+                        self._enqueue_due_schedules()
+                        next_chores = time.monotonic() + self.settings.heartbeat_seconds
                     lease = self.queue.claim(self.name, list(self.handlers))
                 except DBAPIError as error:
                     log.warning("worker %s: database error: %s", self.name, error.orig)
@@ -93,6 +95,12 @@ class Worker:
     def _reap(self) -> None:
         for job in self.queue.reap():
             log.warning("job %d %s: %s -> %s", job.id, job.kind, job.errors[-1]["error"], job.state)
+
+    def _enqueue_due_schedules(self) -> None:
+        with self.db.transaction() as session:
+            for tick in schedules.enqueue_due(session, utcnow()):
+                log.info("job %d schedule-tick: queued for schedule %d at %s", tick.id,
+                         tick.payload["schedule_id"], tick.payload["fire_at"])
 
     def _run(self, lease: Lease) -> None:
         job = f"job {lease.job_id} {lease.kind}"

@@ -7,10 +7,10 @@ from sqlalchemy import select
 from service.auth import service as keys
 from service.auth.models import ApiKey
 from service.auth.schemas import KeyCreate, KeyOut, NewKeyOut
-from service.deps import Admin, ApiKeyDep, DbSession
+from service.deps import Admin, ApiKeyDep, DbSession, Limit, Offset
 from service.errors import problems
 from service.pagination import paginate
-from service.schemas import Limit, Offset, Page
+from service.schemas import Page
 
 router = APIRouter(prefix="/keys", tags=["API keys"], responses=problems(401, 403, 422))
 

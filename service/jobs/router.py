@@ -4,13 +4,13 @@ from __future__ import annotations
 from fastapi import APIRouter
 from sqlalchemy import select
 
-from service.deps import DbSession, JobDep, Operator, Reader
+from service.deps import DbSession, JobDep, Limit, Offset, Operator, Reader
 from service.errors import Problem, problems
 from service.jobs.models import Job
 from service.jobs.queue import cancel
 from service.jobs.schemas import JobOut, State
 from service.pagination import paginate
-from service.schemas import Limit, Name, Offset, Page
+from service.schemas import Name, Page
 
 router = APIRouter(prefix="/jobs", tags=["jobs"], responses=problems(401, 403, 422))
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 from fastapi import APIRouter
 from sqlalchemy import select
 
-from service.deps import Admin, DbSession, MarkerSetDep, Reader
+from service.deps import Admin, DbSession, Limit, MarkerSetDep, Offset, Reader
 from service.errors import Problem, problems
 from service.markersets.models import MarkerSet
 from service.markersets.schemas import MarkerSetCreate, MarkerSetOut
 from service.pagination import paginate
-from service.schemas import Limit, Offset, Page
+from service.schemas import Page
 
 router = APIRouter(prefix="/marker-sets", tags=["marker sets"], responses=problems(401, 403, 422))
 

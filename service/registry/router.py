@@ -4,7 +4,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 from sqlalchemy import select
 
-from service.deps import DbSession, MarkerSetDep, Operator, Reader
+from service.deps import DbSession, Limit, MarkerSetDep, Offset, Operator, Reader
 from service.errors import Problem, problems
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
@@ -12,7 +12,7 @@ from service.jobs.schemas import JobOut
 from service.pagination import paginate
 from service.registry.models import Alias, ModelVersion
 from service.registry.schemas import ModelVersionOut, TrainRequest
-from service.schemas import Limit, Offset, Page
+from service.schemas import Page
 from service.trials.models import TrainingTrial
 
 router = APIRouter(prefix="/marker-sets/{marker_set_id}/models", tags=["models"],

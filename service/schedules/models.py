@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import ForeignKey, String, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column
@@ -29,7 +30,7 @@ class Schedule(Base):
 
 
 class ScheduleRun(Base):
-    """The one run of a schedule for one fire time, with its summary."""
+    """The one run of a schedule for one fire time; its summary comes from its label jobs."""
 
     __tablename__ = "schedule_runs"
     __table_args__ = (UniqueConstraint("schedule_id", "fire_at"),)
@@ -38,7 +39,7 @@ class ScheduleRun(Base):
     schedule_id: Mapped[int] = mapped_column(ForeignKey("schedules.id", ondelete="CASCADE"))
     fire_at: Mapped[datetime]
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
+    """The schedule-tick job that made the run."""
     started_at: Mapped[datetime] = mapped_column(default=utcnow)
-    finished_at: Mapped[datetime | None]
-    labelled: Mapped[int] = mapped_column(default=0)
-    failed: Mapped[int] = mapped_column(default=0)
+    label_job_ids: Mapped[list[Any]] = mapped_column(default=list)
+    """The label jobs the run enqueued, one per capture."""

@@ -12,11 +12,12 @@ from fastapi.responses import Response, StreamingResponse
 from sqlalchemy import select
 
 from service.blobs import service as blobs
-from service.deps import CaptureDep, DbSession, MarkerSetDep, Operator, Reader, SessionDep
+from service.deps import (CaptureDep, DbSession, Limit, MarkerSetDep, Offset, Operator, Reader,
+                          SessionDep)
 from service.errors import Problem, problems
 from service.pagination import paginate
 from service.registry import service as registry
-from service.schemas import Limit, Name, Offset, Page, Text
+from service.schemas import Name, Page, Text
 from service.sessions.models import Capture, CaptureSession
 from service.sessions.schemas import CaptureOut, SessionOut, SessionSummaryOut
 from service.sessions.service import add_capture, capture_out, latest_result, session_out

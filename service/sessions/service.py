@@ -1,17 +1,21 @@
 """Sessions and captures: adding them, and what state a capture is in."""
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from service.blobs import service as blobs
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
+from service.jobs.schemas import JobOut
 from service.registry.models import ModelVersion
 from service.sessions.models import Capture, CaptureSession, LabellingResult
-from service.jobs.schemas import JobOut
 from service.sessions.schemas import CaptureOut, ResultOut, SessionOut, SessionSummaryOut
-from service.uploads import Upload
+
+if TYPE_CHECKING:
+    from service.uploads import Upload
 
 
 def add_capture(session: Session, lab_session: CaptureSession, upload: Upload, *,

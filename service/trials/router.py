@@ -6,10 +6,10 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, UploadFile
 from sqlalchemy import select
 
-from service.deps import DbSession, MarkerSetDep, Operator, Reader
+from service.deps import DbSession, Limit, MarkerSetDep, Offset, Operator, Reader
 from service.errors import Problem, problems
 from service.pagination import paginate
-from service.schemas import Limit, Offset, Page
+from service.schemas import Page
 from service.trials.models import TrainingTrial
 from service.trials.schemas import TrialOut
 from service.trials.service import add_trial, missing_labels

@@ -3,13 +3,17 @@ from __future__ import annotations
 
 from pathlib import PurePath
 
+from typing import TYPE_CHECKING
+
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from service.blobs import service as blobs
 from service.markersets.models import MarkerSet
 from service.trials.models import TrainingTrial
-from service.uploads import Upload
+
+if TYPE_CHECKING:
+    from service.uploads import Upload
 
 
 def missing_labels(marker_set: MarkerSet, upload: Upload) -> list[str]:
