@@ -42,6 +42,10 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--ghost-rate", type=float, default=0.0, help="transient ghost points per frame")
     evaluate.add_argument("--heading", default="random", help="heading turn in degrees, or 'random'")
     evaluate.add_argument("--capture-seed", type=int, default=0, help="seed of the simulated captures")
+    evaluate.add_argument("--enter-leave", type=float, default=0.0,
+                          help="seconds over which markers appear one by one at the start and vanish at the end")
+    evaluate.add_argument("--gap-lengths", default="0.1,0.2,0.3",
+                          help="gap lengths (s) for scoring gap filling on the test trials; empty to skip")
     evaluate.set_defaults(handler=_evaluate)
 
 
@@ -121,7 +125,7 @@ def _label(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from autolabel.io import read_trial
-    from autolabel.simulate import evaluate, overall
+    from autolabel.simulate import evaluate, overall, score_gap_fill
 
     heading = None if args.heading == "random" else float(args.heading)
     model = _fit(args.train, _params(args))
@@ -131,10 +135,17 @@ def _evaluate(args: argparse.Namespace) -> int:
         if _subject(trial, path) in train_subjects:
             print(f"warning: {path} is of a training subject ({_subject(trial, path)})", file=sys.stderr)
     results = evaluate(model, tests, seed=args.capture_seed, occlusion_rate=args.occlusion_rate,
-                       occlusion_max=args.occlusion_max, ghost_rate=args.ghost_rate, heading=heading)
+                       occlusion_max=args.occlusion_max, ghost_rate=args.ghost_rate, heading=heading,
+                       enter_leave=args.enter_leave)
     for result, path in zip(results, args.test):
         result["trial"] = path
     print(format_table(results + [overall(results)]))
+    lengths = [float(x) for x in args.gap_lengths.split(",") if x.strip()]
+    if lengths:
+        print()
+        print(f"{'gap s':>6}  {'method':<7}  {'gaps':>5}  {'RMSE mm':>8}  {'p95 mm':>7}")
+        for row in score_gap_fill(tests, lengths, seed=args.capture_seed):
+            print(f"{row['length']:>6.2f}  {row['method']:<7}  {row['gaps']:>5}  {row['rmse']:>8.1f}  {row['p95']:>7.1f}")
     return 0
 
 

@@ -5,6 +5,14 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 
+SPLINE_SECONDS = 0.1  # gaps up to this long are bridged best by the spline (see score_gap_fill)
+
+
+def spline_frames(rate: float) -> int:
+    """The longest gap (frames) that the spline bridges better than the rigid donors at `rate`."""
+    return int(round(SPLINE_SECONDS * rate))
+
+
 def gaps(present: np.ndarray, edges: bool = False) -> list[tuple[int, int]]:
     """Runs of missing samples `[(start, stop), ...]` (stop exclusive) between present ones.
 
@@ -30,24 +38,24 @@ def spline_fill(track: np.ndarray, start: int, stop: int, context: int = 10) -> 
     return CubicSpline(known, track[known], bc_type="natural")(np.arange(start, stop))
 
 
-def fill_gaps(points: np.ndarray, max_frames: int) -> tuple[np.ndarray, np.ndarray, dict]:
+def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[np.ndarray, np.ndarray, dict]:
     """Fill every marker's gaps of at most `max_frames` in `[F, M, 3]`, choosing the method per gap.
 
-    A gap is carried by the marker's rigid donors where they are seen throughout it, else
-    bridged by a cubic spline. Returns the filled points, the filled mask `[F, M]` and, per
+    A gap of at most `spline_frames` is bridged by a cubic spline; a longer one is carried by
+    the marker's rigid donors where three are seen throughout it, else bridged by the spline. Returns the filled points, the filled mask `[F, M]` and, per
     marker index, the gaps filled `(start, stop, method)` and the gaps left `(start, stop)`.
     """
     out = points.copy()
     filled = np.zeros(points.shape[:2], dtype=bool)
-    donors = rigid_donors(points)
+    ranking = rigid_donors(points)
     report = {}
     for m in range(points.shape[1]):
         done, left = [], []
         for start, stop in gaps(~np.isnan(points[:, m, 0])):
             values, method = None, None
             if stop - start <= max_frames:
-                values, method = rigid_fill(points[:, m], points[:, donors[m]], start, stop), "rigid"
-                if values is None:
+                values, method = carried(points, m, ranking, start, stop), "rigid"
+                if values is None or stop - start <= spline_frames:
                     values, method = spline_fill(points[:, m], start, stop), "spline"
             if values is None:
                 left.append((int(start), int(stop)))
@@ -62,24 +70,41 @@ def fill_gaps(points: np.ndarray, max_frames: int) -> tuple[np.ndarray, np.ndarr
 def rigid_predictions(points: np.ndarray) -> np.ndarray:
     """Where every missing marker of `[F, M, 3]` should be, carried by its rigid donors (NaN if unknown)."""
     out = np.full(points.shape, np.nan)
-    donors = rigid_donors(points)
+    ranking = rigid_donors(points)
     for m in range(points.shape[1]):
         for start, stop in gaps(~np.isnan(points[:, m, 0]), edges=True):
-            values = rigid_fill(points[:, m], points[:, donors[m]], start, stop)
+            values = carried(points, m, ranking, start, stop)
             if values is not None:
                 out[start:stop, m] = values
     return out
 
 
-def rigid_donors(points: np.ndarray, count: int = 3) -> np.ndarray:
-    """For every marker, the `count` others whose distance to it varies least `[M, count]`."""
+def carried(points: np.ndarray, m: int, ranking: np.ndarray, start: int, stop: int) -> np.ndarray | None:
+    """Marker `m` over the gap `[start, stop)` carried by three donors seen throughout, or None."""
+    donors = donors_for(points, ranking[m], start, stop)
+    return rigid_fill(points[:, m], points[:, donors], start, stop) if len(donors) == 3 else None
+
+
+def rigid_donors(points: np.ndarray) -> np.ndarray:
+    """For every marker, the others ranked as donors `[M, M-1]`: steady distance first, then near.
+
+    The score is the spread of the distance plus 2 % of its mean, so that of two nearly
+    rigid neighbours the closer one, which carries the marker more faithfully, comes first.
+    """
     sample = points[:: max(1, len(points) // 2000)]
     d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
     with np.errstate(invalid="ignore"):
-        spread = np.nanstd(d, axis=0)
-    spread[np.isnan(spread)] = np.inf
-    np.fill_diagonal(spread, np.inf)
-    return np.argsort(spread, axis=1)[:, :count]
+        score = np.nanstd(d, axis=0) + 0.02 * np.nanmean(d, axis=0)
+    score[np.isnan(score)] = np.inf
+    np.fill_diagonal(score, np.inf)
+    return np.argsort(score, axis=1)[:, :-1]
+
+
+def donors_for(points: np.ndarray, ranking: np.ndarray, start: int, stop: int, count: int = 3) -> np.ndarray:
+    """The `count` best-ranked donors seen throughout `[start - 1, stop]` (fewer if not enough are)."""
+    window = points[max(0, start - 1) : stop + 1, ranking]
+    seen = ~np.isnan(window[..., 0]).any(axis=0)
+    return ranking[seen][:count]
 
 
 def rigid_fill(track: np.ndarray, donors: np.ndarray, start: int, stop: int) -> np.ndarray | None:

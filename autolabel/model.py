@@ -295,23 +295,25 @@ class Labeller:
         seeds = [start + tracking.seed_frame(counts[start:stop], n_markers) for start, stop in parts]
         order = sorted(range(len(seeds)), key=lambda i: -counts[seeds[i]])
         alive = [np.unique(fragment[seeds[i]][fragment[seeds[i]] >= 0]) for i in order]
-        costs = tracking.fragment_costs(points, fragment, estimates, self.reach, estimates, self.reach)
+        costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost)
         step(0.6, "checking short fragments")
         sure = (labels >= 0) & (span[:, 1] - span[:, 0] + 1 >= self.sure_length * trial.rate)
         if (~sure).any():
             # Short fragments (ghosts, markers seen briefly) are decided again against where the
-            # sure markers' rigid neighbours carry each missing marker.
+            # sure markers' rigid neighbours carry each missing marker; without such support
+            # they stay unlabelled, since a wrong label costs more than a missing one.
             known = _gather(points, fragment, np.where(sure, labels, -1), n_markers)
             near = fill.rigid_predictions(known)
-            costs = tracking.fragment_costs(points, fragment, near, self.near_reach, estimates, self.reach)
+            costs = tracking.fragment_costs(points, fragment, near, self.near_reach)
             again, confidence_again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost,
                                                              fixed=np.where(sure, labels, -1))
             labels, confidence = again, np.where(sure, confidence, confidence_again)
         labels = np.where(confidence >= self.min_confidence, labels, -1)
         step(0.8, "filling gaps")
         measured = _gather(points, fragment, labels, n_markers)
-        markers, filled, gap_report = fill.fill_gaps(measured, int(round(self.max_gap * trial.rate)))
+        markers, filled, gap_report = fill.fill_gaps(measured, int(round(self.max_gap * trial.rate)),
+                                                     fill.spline_frames(trial.rate))
         extra = _unlabelled(points, fragment, labels, span)
         doubtful = self._doubtful(markers, estimates, filled) | _low_confidence(fragment, labels, confidence,
                                                                                   self.review_confidence)

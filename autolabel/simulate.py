@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from autolabel.fill import carried, fill_gaps, rigid_donors, spline_fill, spline_frames
 from autolabel.normalise import centroids, detect_vertical, rotation
 from autolabel.trial import Trial
 
@@ -123,3 +124,41 @@ def overall(results: list[dict]) -> dict:
     samples = sum(r["samples"] for r in results)
     total = {key: sum(r[key] * r["samples"] for r in results) / max(samples, 1) for key in ("correct", "wrong", "missing")}
     return {"trial": "overall", "samples": samples, **total}
+
+
+def score_gap_fill(trials: list[Trial], lengths: list[float], *, per_marker: int = 2, seed: int = 0) -> list[dict]:
+    """Hide stretches of real trajectories, fill them, and score against the truth.
+
+    For every gap length (s), each marker of each trial loses `per_marker` random stretches,
+    one at a time. Each is filled by every method (`rigid`, `spline`) and by the choice that
+    labelling makes (`chosen`). Returns rows of length, method, gaps, RMSE and p95 error (mm).
+    """
+    rng = np.random.default_rng(seed)
+    errors: dict[tuple[float, str], list[np.ndarray]] = {}
+    for trial in trials:
+        points = trial.points
+        ranking = rigid_donors(points)
+        for length in lengths:
+            frames = max(1, int(round(length * trial.rate)))
+            if len(points) < frames + 12:
+                continue
+            for m in range(points.shape[1]):
+                for start in rng.integers(6, len(points) - frames - 6, per_marker):
+                    stop = start + frames
+                    truth = points[start:stop, m]
+                    hidden = points.copy()
+                    hidden[start:stop, m] = np.nan
+                    results = {
+                        "rigid": carried(hidden, m, ranking, start, stop),
+                        "spline": spline_fill(hidden[:, m], start, stop),
+                        "chosen": fill_gaps(hidden, frames, spline_frames(trial.rate))[0][start:stop, m],
+                    }
+                    for method, values in results.items():
+                        if values is not None and not np.isnan(values).any() and not np.isnan(truth).any():
+                            errors.setdefault((length, method), []).append(np.linalg.norm(values - truth, axis=-1))
+    rows = []
+    for (length, method), parts in sorted(errors.items()):
+        e = np.concatenate(parts)
+        rows.append({"length": length, "method": method, "gaps": len(parts),
+                     "rmse": float(np.sqrt(np.mean(e**2))), "p95": float(np.percentile(e, 95))})
+    return rows

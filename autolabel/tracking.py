@@ -113,19 +113,18 @@ def _two_smallest(values):  # pragma: no cover - compiled
     return index, best, second
 
 
-def fragment_costs(points: np.ndarray, fragment: np.ndarray, near: np.ndarray, near_reach: float,
-                   far: np.ndarray, far_reach: float) -> np.ndarray:
+def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarray, reach: float) -> np.ndarray:
     """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame.
 
-    `d` is the distance to the marker's position in `near` where that has one (not NaN), else
-    to its position in `far`, each with its own reach (mm).
+    `d` is the distance to the marker's estimate; a frame where the estimate is NaN (nothing
+    known) costs 1.
     """
-    return _fragment_costs(points, fragment, near, near_reach, far, far_reach, int(fragment.max()) + 1)
+    return _fragment_costs(points, fragment, estimates, reach, int(fragment.max()) + 1)
 
 
 @njit(cache=True)
-def _fragment_costs(points, fragment, near, near_reach, far, far_reach, n_fragments):  # pragma: no cover
-    total = np.zeros((n_fragments, far.shape[1]))
+def _fragment_costs(points, fragment, estimates, reach, n_fragments):  # pragma: no cover - compiled
+    total = np.zeros((n_fragments, estimates.shape[1]))
     length = np.zeros(n_fragments)
     for t in range(points.shape[0]):
         for j in range(points.shape[1]):
@@ -133,11 +132,11 @@ def _fragment_costs(points, fragment, near, near_reach, far, far_reach, n_fragme
             if f < 0:
                 continue
             length[f] += 1
-            for m in range(far.shape[1]):
-                if np.isnan(near[t, m, 0]):
-                    total[f, m] += min(_squared(points[t, j], far[t, m]) / far_reach**2, 1.0)
+            for m in range(estimates.shape[1]):
+                if np.isnan(estimates[t, m, 0]):
+                    total[f, m] += 1.0
                 else:
-                    total[f, m] += min(_squared(points[t, j], near[t, m]) / near_reach**2, 1.0)
+                    total[f, m] += min(_squared(points[t, j], estimates[t, m]) / reach**2, 1.0)
     for f in range(n_fragments):
         total[f] /= max(length[f], 1.0)
     return total
