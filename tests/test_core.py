@@ -54,11 +54,13 @@ def test_gaps_are_filled_up_to_the_maximum_and_never_extrapolated(running):
     points[100:110, 0] = np.nan  # 0.1 s: filled
     points[200:260, 0] = np.nan  # 0.6 s: left
     points[:5, 1] = np.nan  # before the first sample: left
-    filled, mask, report = fill_gaps(points, max_frames=20)
+    points[300:305, 2] = np.nan  # 0.05 s: bridged by the spline
+    filled, mask, report = fill_gaps(points, max_frames=20, spline_frames=5)
     assert report[0] == {"filled": [(100, 110, "rigid")], "left": [(200, 260)]}
+    assert report[2] == {"filled": [(300, 305, "spline")], "left": []}
     assert report[1] == {"filled": [], "left": []}
     assert np.abs(filled[100:110, 0] - truth[100:110, 0]).max() < 20.0
-    assert mask[100:110, 0].all() and mask.sum() == 10
+    assert mask[100:110, 0].all() and mask.sum() == 15
     assert np.isnan(filled[200:260, 0]).all() and np.isnan(filled[:5, 1]).all()
 
 
@@ -73,9 +75,9 @@ def test_spline_bridges_a_gap_and_refuses_to_extrapolate(running):
 
 def test_rigid_fill_follows_the_donors(running):
     points = running("subject08", 5).points
-    donors = rigid_donors(points)
+    donors = rigid_donors(points)[0, :3]
+    values = rigid_fill(points[:, 0], points[:, donors], 200, 230)
     m = 0
-    values = rigid_fill(points[:, m], points[:, donors[m]], 200, 230)
     assert values is not None and np.linalg.norm(values - points[200:230, m], axis=-1).mean() < 20.0
 
 
