@@ -124,7 +124,7 @@ def label_time(folder: Path, kind: str, jobs: int, frames: int = 1000) -> float:
     train = [read_trial(RUNNING / subject / "Run_3.trc") for subject in ("subject01", "subject02")]
     runs = [read_trial(RUNNING / "subject08" / f"Run_{n}.trc") for n in (3, 4)]
     markers = [m for m in train[0].labels if all(m in t.labels for t in train + runs)]
-    model = Labeller(markers=markers, vertical=1, epochs=20).fit(train)
+    model = Labeller(markers=markers, vertical=1, epochs=10).fit(train)
     points = np.concatenate([simulate_capture(t, markers, seed=i)[0].points
                              for i, t in enumerate(runs)])[:frames]
     artifact = tempfile.SpooledTemporaryFile()

@@ -18,6 +18,7 @@ from service.errors import document_problems, install_handlers
 from service.jobs import workers
 from service.jobs.router import router as jobs
 from service.markersets.router import router as marker_sets
+from service.registry.router import aliases
 from service.registry.router import router as models
 from service.sessions.router import router as sessions
 from service.settings import Settings
@@ -71,7 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.db = Database(settings.database_url, settings.sqlite_busy_timeout_seconds)
     install_handlers(app)
-    for router in (health, marker_sets, trials, models, sessions, jobs, keys):
+    for router in (health, marker_sets, trials, models, aliases, sessions, jobs, keys):
         app.include_router(router, prefix="/api/v1")
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
 

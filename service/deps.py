@@ -10,6 +10,7 @@ from typing import Annotated
 
 from fastapi import Depends, Path, Query, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from service.auth import service as keys
@@ -17,6 +18,7 @@ from service.auth.models import ApiKey
 from service.errors import Problem, not_found
 from service.jobs.models import Job
 from service.markersets.models import MarkerSet
+from service.registry.models import ModelVersion
 from service.sessions.models import Capture, CaptureSession
 
 
@@ -94,3 +96,16 @@ SessionDep = Annotated[CaptureSession, Depends(_capture_session)]
 CaptureDep = Annotated[Capture, Depends(_capture)]
 JobDep = Annotated[Job, Depends(_job)]
 ApiKeyDep = Annotated[ApiKey, Depends(_api_key)]
+
+
+def _model_version(marker_set: MarkerSetDep, version: Annotated[int, Path(ge=1, le=2**31 - 1)],
+                   session: DbSession) -> ModelVersion:
+    query = select(ModelVersion).where(ModelVersion.marker_set_id == marker_set.id,
+                                       ModelVersion.version == version)
+    found = session.scalars(query).one_or_none()
+    if found is None:
+        raise not_found(f"marker set {marker_set.id}: version", version)
+    return found
+
+
+ModelVersionDep = Annotated[ModelVersion, Depends(_model_version)]

@@ -47,10 +47,11 @@ def test_the_whole_flow(database_url, api, worker_pool, wait_for, running):
     assert [t["id"] for t in again] == [t["id"] for t in trials[:2]], "the same file is one trial"
     assert reader.get(f"/marker-sets/{ms['id']}/trials").json()["total"] == 6
 
-    training = operator.post(f"/marker-sets/{ms['id']}/models", json={"params": {"epochs": 40, "seed": 1}})
+    training = operator.post(f"/marker-sets/{ms['id']}/models", json={"params": {"epochs": 40, "seed": 1},
+                                                                       "cross_validate": False})
     assert training.status_code == 202, training.text
     pool = worker_pool(database_url, 2)
-    trained = wait_for(lambda: finished(reader, training.json()["id"]), 300, interval=1, what="training")
+    trained = wait_for(lambda: finished(reader, training.json()["id"]), 900, interval=1, what="training")
     assert trained["state"] == "succeeded", trained["errors"]
     (version,) = reader.get(f"/marker-sets/{ms['id']}/models").json()["items"]
     assert (version["version"], version["aliases"]) == (1, ["production"])

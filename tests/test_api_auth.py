@@ -13,6 +13,12 @@ ENDPOINTS = {
     ("POST", "/marker-sets/{marker_set_id}/trials"): "operator",
     ("GET", "/marker-sets/{marker_set_id}/models"): "reader",
     ("POST", "/marker-sets/{marker_set_id}/models"): "operator",
+    ("GET", "/marker-sets/{marker_set_id}/models/{version}"): "reader",
+    ("POST", "/marker-sets/{marker_set_id}/models/{version}/archive"): "admin",
+    ("GET", "/marker-sets/{marker_set_id}/aliases"): "reader",
+    ("POST", "/marker-sets/{marker_set_id}/aliases/{alias}"): "admin",
+    ("POST", "/marker-sets/{marker_set_id}/aliases/{alias}/rollback"): "admin",
+    ("GET", "/marker-sets/{marker_set_id}/alias-events"): "reader",
     ("GET", "/marker-sets/{marker_set_id}/sessions"): "reader",
     ("POST", "/marker-sets/{marker_set_id}/sessions"): "operator",
     ("GET", "/sessions/{session_id}"): "reader",
@@ -41,7 +47,7 @@ def test_each_role_on_each_endpoint(api):
     clients = {role: api(role) for role in (None, *ROLES)}
     for (method, path), needed in ENDPOINTS.items():
         url = path.format(marker_set_id=MISSING, session_id=MISSING, capture_id=MISSING,
-                          job_id=MISSING, key_id=MISSING)
+                          job_id=MISSING, key_id=MISSING, version=MISSING, alias="production")
         for role, client in clients.items():
             status = client.request(method, url).status_code
             if role is None:

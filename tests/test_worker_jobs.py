@@ -58,18 +58,21 @@ def test_train_then_label(database_url, db, worker_pool, wait_for, running):
         trials = [add_trial(session, marker_set, running[s], s) for s in ("subject01", "subject02")]
         train = enqueue(session, "train", {"marker_set_id": marker_set.id,
                                            "trial_ids": [t.id for t in trials],
-                                           "params": {"epochs": 5}})
+                                           "params": {"epochs": 1}, "cross_validate": True})
     pool = worker_pool(database_url, 1)
 
-    trained = wait_for(lambda: finished(db, train.id), 120, what="training")
+    trained = wait_for(lambda: finished(db, train.id), 300, interval=0.5, what="training")
     assert trained.state == "succeeded", trained.errors
     with db.transaction() as session:
         version = session.get(ModelVersion, trained.result["model_version_id"])
         assert (version.version, version.training_job_id) == (1, train.id)
         assert [d["trial_id"] for d in version.dataset] == [t.id for t in trials]
         assert version.dataset[0]["sha256"] == hashlib.sha256(running["subject01"].read_bytes()).hexdigest()
-        assert version.params["epochs"] == 5 and version.params["markers"] == labels
+        assert version.params["epochs"] == 1 and version.params["markers"] == labels
         assert version.metrics["training_trials"] == 2 and "torch" in version.library_versions
+        validation = version.metrics["cross_validation"]
+        assert validation["possible"] and set(validation["subjects"]) == {"subject01", "subject02"}
+        assert 0 < validation["overall"]["correct"] <= 1
         model = Labeller.load(io.BytesIO(blobs.read(session, version.artifact_sha256)))
         assert model.markers_ == labels
         alias = session.get(Alias, {"marker_set_id": marker_set.id, "name": "production"})

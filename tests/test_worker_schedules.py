@@ -71,7 +71,7 @@ def test_a_fire_time_runs_once_with_three_workers(database_url, db, worker_pool,
     running = data / "hamner2013-running"
     training = [read_trial(running / s / "Run_3.trc") for s in ("subject01", "subject02")]
     labels = training[0].labels
-    model = Labeller(markers=labels, vertical=1, epochs=5).fit(training)
+    model = Labeller(markers=labels, vertical=1, epochs=1).fit(training)
     artifact = io.BytesIO()
     model.save(artifact)
     marker_set_id = add_marker_set(db, labels)

@@ -18,6 +18,7 @@ from typing import Any
 from sqlalchemy import select
 
 from autolabel import Labeller, TrialError, read_trial, trial_bytes
+from autolabel.simulate import evaluate, overall
 from service.blobs import service as blobs
 from service.db import Database
 from service.jobs.queue import Lease, Save
@@ -82,7 +83,15 @@ def train(context: JobContext) -> Save:
               for row, data in files]
     vertical = AXES.index(marker_set.vertical_axis) if marker_set.vertical_axis else None
     params = {"markers": marker_set.labels, "vertical": vertical, **payload.get("params", {})}
-    model = Labeller(**params).fit(trials, progress=context.progress)
+    subjects = sorted({trial.subject for trial in trials})
+    fits = len(subjects) + 1 if payload.get("cross_validate") and len(subjects) > 1 else 1
+    if fits > 1:
+        validation = cross_validate(params, trials, subjects,
+                                    _span(context.progress, 0, (fits - 1) / fits))
+    else:
+        reason = "one subject: none to hold out" if len(subjects) == 1 else "not requested"
+        validation = {"possible": False, "reason": reason}
+    model = Labeller(**params).fit(trials, progress=_span(context.progress, (fits - 1) / fits, 1))
     artifact = io.BytesIO()
     model.save(artifact)
     dataset = [{"trial_id": row.id, "sha256": row.blob_sha256, "subject": row.subject,
@@ -97,11 +106,37 @@ def train(context: JobContext) -> Save:
             library_versions=model.versions_,
             training_job_id=context.lease.job_id,
             dataset=dataset,
-            metrics=model.metrics_,
+            metrics={**model.metrics_, "cross_validation": validation},
         )
         return {"model_version_id": version.id, "version": version.version}
 
     return save
+
+
+CV_CAPTURES = {"heading": None, "occlusion_rate": 0.5, "ghost_rate": 0.5}
+"""How cross-validation simulates captures: any heading, occlusions, ghosts; shuffled."""
+
+
+def cross_validate(params: dict[str, Any], trials: list, subjects: list[str],
+                   progress: Callable[[float, str], None]) -> dict[str, Any]:
+    """Leave one subject out: train on the others, label simulated captures of that subject's
+    trials and score them (as `autolabel evaluate` does); per subject and overall."""
+    scores, every = {}, []
+    for i, subject in enumerate(subjects):
+        rest = [trial for trial in trials if trial.subject != subject]
+        held_out = [trial for trial in trials if trial.subject == subject]
+        step = _span(progress, i / len(subjects), (i + 1) / len(subjects))
+        model = Labeller(**params).fit(rest, progress=lambda f, m: step(f, f"without {subject}: {m}"))
+        results = evaluate(model, held_out, **CV_CAPTURES)
+        scores[subject] = {k: v for k, v in overall(results).items() if k != "trial"}
+        every += results
+    total = {k: v for k, v in overall(every).items() if k != "trial"}
+    return {"possible": True, "captures": CV_CAPTURES, "subjects": scores, "overall": total}
+
+
+def _span(progress: Callable[[float, str], None], start: float, stop: float):
+    """A progress callback for a part of the work that covers `start` to `stop` of the whole."""
+    return lambda fraction, message: progress(start + fraction * (stop - start), message)
 
 
 @handles("label")

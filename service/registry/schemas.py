@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from service.schemas import Out
+from service.schemas import Out, Text
 
 TrialId = Annotated[int, Field(ge=1, le=2**31 - 1)]
 
@@ -41,6 +41,8 @@ class TrainRequest(BaseModel):
     trial_ids: list[TrialId] | None = Field(None, min_length=1, max_length=10_000,
                                             description="default: every trial of the marker set")
     params: TrainParams = Field(default_factory=TrainParams)
+    cross_validate: bool = Field(True, description="leave one subject out for the metrics: "
+                                 "one more training per subject")
 
     model_config = {"json_schema_extra": {"examples": [{"trial_ids": [1, 2, 3],
                                                         "params": {"epochs": 60, "seed": 0}}]}}
@@ -61,3 +63,36 @@ class ModelVersionOut(Out):
     archived: bool
     created_at: datetime
     aliases: list[str] = Field(default_factory=list, description="aliases that point here")
+
+
+class AliasMove(BaseModel):
+    """Point an alias at a version of the marker set."""
+
+    version: int = Field(ge=1, le=2**31 - 1)
+    reason: Text = ""
+    force: bool = Field(False, description="promote to production even if less accurate")
+
+    model_config = {"json_schema_extra": {"examples": [{"version": 2, "reason": "more subjects"}]}}
+
+
+class Rollback(BaseModel):
+    reason: Text = ""
+
+
+class AliasOut(Out):
+    name: str
+    version: int
+    model_version_id: int
+    updated_at: datetime
+
+
+class AliasEventOut(Out):
+    """One move of an alias: from which version to which, who, why and when."""
+
+    id: int
+    alias: str
+    from_version: int | None
+    to_version: int
+    actor: str
+    reason: str
+    created_at: datetime

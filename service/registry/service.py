@@ -57,3 +57,54 @@ def move_alias(session: Session, version: ModelVersion, alias: str, *, actor: st
     session.add(event)
     session.flush()
     return event
+
+
+class RegistryError(Exception):
+    """A registry change that the state of the versions and aliases does not allow."""
+
+
+def accuracy(version: ModelVersion) -> float | None:
+    """The version's cross-validated accuracy (share of correct labels), if it has one."""
+    overall = (version.metrics.get("cross_validation") or {}).get("overall") or {}
+    return overall.get("correct")
+
+
+def promote(session: Session, version: ModelVersion, alias: str, *, actor: str, reason: str,
+            force: bool = False) -> AliasEvent:
+    """Move `alias` to `version`; `production` only to an equally or more accurate version
+    than its current one, unless `force`."""
+    if version.archived:
+        raise RegistryError(f"version {version.version} is archived")
+    current = resolve(session, version.marker_set_id, alias)
+    if current is not None and current.id == version.id:
+        raise RegistryError(f"{alias} points at version {version.version} already")
+    if alias == PRODUCTION and current is not None and not force:
+        new, old = accuracy(version), accuracy(current)
+        if old is not None and (new is None or new < old):
+            shown = "none" if new is None else f"{new:.2%}"
+            raise RegistryError(
+                f"version {version.version}'s cross-validated accuracy ({shown}) is below version "
+                f"{current.version}'s ({old:.2%}); promote with force to do it anyway")
+    return move_alias(session, version, alias, actor=actor, reason=reason)
+
+
+def rollback(session: Session, marker_set_id: int, alias: str, *, actor: str,
+             reason: str) -> AliasEvent:
+    """Move `alias` back to the version it pointed at before its last move."""
+    last = session.scalars(select(AliasEvent).where(
+        AliasEvent.marker_set_id == marker_set_id, AliasEvent.alias == alias,
+    ).order_by(AliasEvent.id.desc()).limit(1)).first()
+    if last is None or last.from_version_id is None:
+        raise RegistryError(f"{alias} has no earlier version to go back to")
+    previous = session.get(ModelVersion, last.from_version_id)
+    if previous.archived:
+        raise RegistryError(f"{alias}'s earlier version {previous.version} is archived")
+    return move_alias(session, previous, alias, actor=actor, reason=reason or "rollback")
+
+
+def archive(session: Session, version: ModelVersion) -> None:
+    """Archive a version that no alias points at."""
+    names = session.scalars(select(Alias.name).where(Alias.model_version_id == version.id)).all()
+    if names:
+        raise RegistryError(f"version {version.version} is the target of {', '.join(names)}")
+    version.archived = True
