@@ -20,6 +20,7 @@ from service.jobs.router import router as jobs
 from service.markersets.router import router as marker_sets
 from service.registry.router import aliases
 from service.registry.router import router as models
+from service.schedules.router import router as schedules
 from service.sessions.router import router as sessions
 from service.settings import Settings
 from service.trials.router import router as trials
@@ -72,7 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.db = Database(settings.database_url, settings.sqlite_busy_timeout_seconds)
     install_handlers(app)
-    for router in (health, marker_sets, trials, models, aliases, sessions, jobs, keys):
+    for router in (health, marker_sets, trials, models, aliases, sessions, jobs, schedules, keys):
         app.include_router(router, prefix="/api/v1")
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
 

@@ -84,6 +84,17 @@ def test_the_whole_flow(database_url, api, worker_pool, wait_for, running):
         plot = reader.get(f"/captures/{capture['id']}/marker-count.png")
         assert plot.headers["content-type"] == "image/png" and plot.content[:8] == b"\x89PNG\r\n\x1a\n"
     assert reader.get("/health").json() == {"status": "ok", "database": True, "workers": 2}
+
+    # lineage: the labelled capture -> its model version -> the trials and their hashes
+    first = reader.get(f"/captures/{session['captures'][0]['id']}").json()
+    lineage = reader.get(f"/marker-sets/{ms['id']}/models/{first['result']['version']}").json()
+    assert lineage["training_job_id"] == trained["id"]
+    assert {(d["trial_id"], d["sha256"]) for d in lineage["dataset"]} == {(t["id"], t["sha256"]) for t in trials}
+    relabel = operator.post(f"/captures/{first['id']}/relabel", json={"version": 1})
+    assert relabel.status_code == 202 and relabel.json()["payload"]["model_version_id"] == lineage["id"]
+    wait_for(lambda: finished(reader, relabel.json()["id"]), 120, interval=0.5, what="relabelling")
+    again = reader.get(f"/captures/{first['id']}").json()
+    assert again["state"] == "labelled" and again["result"]["id"] != first["result"]["id"]
     assert pool.stop() == 0
 
 

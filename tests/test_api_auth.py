@@ -22,6 +22,8 @@ ENDPOINTS = {
     ("GET", "/marker-sets/{marker_set_id}/sessions"): "reader",
     ("POST", "/marker-sets/{marker_set_id}/sessions"): "operator",
     ("GET", "/sessions/{session_id}"): "reader",
+    ("POST", "/sessions/{session_id}/relabel"): "operator",
+    ("POST", "/captures/{capture_id}/relabel"): "operator",
     ("GET", "/captures/{capture_id}"): "reader",
     ("GET", "/captures/{capture_id}/labelled.c3d"): "reader",
     ("GET", "/captures/{capture_id}/report"): "reader",
@@ -29,6 +31,12 @@ ENDPOINTS = {
     ("GET", "/jobs"): "reader",
     ("GET", "/jobs/{job_id}"): "reader",
     ("POST", "/jobs/{job_id}/cancel"): "operator",
+    ("GET", "/schedules"): "reader",
+    ("POST", "/schedules"): "operator",
+    ("GET", "/schedules/{schedule_id}"): "reader",
+    ("PATCH", "/schedules/{schedule_id}"): "operator",
+    ("DELETE", "/schedules/{schedule_id}"): "operator",
+    ("GET", "/schedules/{schedule_id}/runs"): "reader",
     ("GET", "/keys"): "admin",
     ("POST", "/keys"): "admin",
     ("DELETE", "/keys/{key_id}"): "admin",
@@ -47,7 +55,8 @@ def test_each_role_on_each_endpoint(api):
     clients = {role: api(role) for role in (None, *ROLES)}
     for (method, path), needed in ENDPOINTS.items():
         url = path.format(marker_set_id=MISSING, session_id=MISSING, capture_id=MISSING,
-                          job_id=MISSING, key_id=MISSING, version=MISSING, alias="production")
+                          job_id=MISSING, key_id=MISSING, version=MISSING, alias="production",
+                          schedule_id=MISSING)
         for role, client in clients.items():
             status = client.request(method, url).status_code
             if role is None:

@@ -14,13 +14,17 @@ from sqlalchemy import select
 from service.blobs import service as blobs
 from service.deps import (CaptureDep, DbSession, Limit, MarkerSetDep, Offset, Operator, Reader,
                           SessionDep)
-from service.errors import Problem, problems
+from service.errors import Problem, not_found, problems
 from service.pagination import paginate
 from service.registry import service as registry
 from service.schemas import Name, Page, Text
 from service.sessions.models import Capture, CaptureSession
-from service.sessions.schemas import CaptureOut, SessionOut, SessionSummaryOut
-from service.sessions.service import add_capture, capture_out, latest_result, session_out
+from service.jobs.models import Job
+from service.jobs.schemas import JobOut
+from service.registry.models import ModelVersion
+from service.sessions.schemas import CaptureOut, Relabel, SessionOut, SessionSummaryOut
+from service.sessions.service import (add_capture, capture_out, label_capture, latest_result,
+                                      session_out)
 from service.uploads import read_uploads
 
 router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422))
@@ -74,6 +78,39 @@ def get_session(key: Reader, lab_session: SessionDep, session: DbSession) -> Ses
 def get_capture(key: Reader, capture: CaptureDep, session: DbSession) -> CaptureOut:
     """A capture, its label job and its latest result."""
     return capture_out(session, capture)
+
+
+def _version_to_pin(session, marker_set_id: int, number: int | None) -> int | None:
+    """The id of the marker set's version `number` (None: production, when the job starts)."""
+    if number is None:
+        if registry.resolve(session, marker_set_id, registry.PRODUCTION) is None:
+            raise Problem(409, f"marker set {marker_set_id} has no production model yet",
+                          kind="no-model")
+        return None
+    version = session.scalars(select(ModelVersion).where(
+        ModelVersion.marker_set_id == marker_set_id, ModelVersion.version == number)).first()
+    if version is None:
+        raise not_found(f"marker set {marker_set_id}: version", number)
+    if version.archived:
+        raise Problem(409, f"version {number} is archived", kind="conflict")
+    return version.id
+
+
+@router.post("/captures/{capture_id}/relabel", status_code=202, response_model=JobOut,
+             responses=problems(409))
+def relabel_capture(key: Operator, capture: CaptureDep, body: Relabel, session: DbSession) -> Job:
+    """Label the capture again, with the given version or the production one."""
+    version_id = _version_to_pin(session, capture.session.marker_set_id, body.version)
+    return label_capture(session, capture, version_id)
+
+
+@router.post("/sessions/{session_id}/relabel", status_code=202, response_model=list[JobOut],
+             responses=problems(409))
+def relabel_session(key: Operator, lab_session: SessionDep, body: Relabel,
+                    session: DbSession) -> list[Job]:
+    """Label every capture of the session again, with the given version or the production one."""
+    version_id = _version_to_pin(session, lab_session.marker_set_id, body.version)
+    return [label_capture(session, capture, version_id) for capture in lab_session.captures]
 
 
 def _result(session, capture: Capture):

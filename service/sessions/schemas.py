@@ -4,7 +4,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import Literal
 
-from pydantic import Field
+from pydantic import BaseModel, Field
 
 from service.jobs.schemas import JobOut
 from service.schemas import Out
@@ -50,3 +50,9 @@ class SessionOut(SessionSummaryOut):
     """A session with its captures and their label jobs."""
 
     captures: list[CaptureOut] = Field(default_factory=list)
+
+
+class Relabel(BaseModel):
+    """Label again: with this version of the marker set, or else its production version."""
+
+    version: int | None = Field(None, ge=1, le=2**31 - 1)

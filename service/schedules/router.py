@@ -1,0 +1,88 @@
+"""`/schedules`: create, list, change and delete schedules, and see their runs."""
+from __future__ import annotations
+
+from fastapi import APIRouter, Response
+from sqlalchemy import select
+
+from service.db import utcnow
+from service.deps import DbSession, Id, Limit, Offset, Operator, Reader
+from service.errors import not_found, problems
+from service.markersets.models import MarkerSet
+from service.pagination import paginate
+from service.schedules import service as schedules
+from service.schedules.models import Schedule, ScheduleRun
+from service.schedules.schemas import (ScheduleCreate, ScheduleOut, ScheduleRunOut,
+                                       ScheduleUpdate)
+from service.schemas import Page
+
+router = APIRouter(prefix="/schedules", tags=["schedules"], responses=problems(401, 403, 422))
+
+
+def _out(schedule: Schedule) -> ScheduleOut:
+    out = ScheduleOut.model_validate(schedule)
+    out.next_fire_at = schedules.next_fire(schedule, utcnow()) if schedule.enabled else None
+    return out
+
+
+def _schedule(session, schedule_id: int) -> Schedule:
+    schedule = session.get(Schedule, schedule_id)
+    if schedule is None:
+        raise not_found("schedule", schedule_id)
+    return schedule
+
+
+@router.post("", status_code=201, response_model=ScheduleOut, responses=problems(404))
+def create_schedule(key: Operator, body: ScheduleCreate, session: DbSession) -> ScheduleOut:
+    """Create a schedule; captures uploaded with `?when=nightly` wait for its runs."""
+    if session.get(MarkerSet, body.marker_set_id) is None:
+        raise not_found("marker set", body.marker_set_id)
+    schedule = Schedule(**body.model_dump())
+    session.add(schedule)
+    session.flush()
+    return _out(schedule)
+
+
+@router.get("", response_model=Page[ScheduleOut])
+def list_schedules(key: Reader, session: DbSession, limit: Limit = 50, offset: Offset = 0):
+    """All schedules, with their next fire times."""
+    return paginate(session, select(Schedule).order_by(Schedule.id), ScheduleOut, limit, offset,
+                    convert=_out)
+
+
+@router.get("/{schedule_id}", response_model=ScheduleOut, responses=problems(404))
+def get_schedule(key: Reader, schedule_id: Id, session: DbSession) -> ScheduleOut:
+    """One schedule."""
+    return _out(_schedule(session, schedule_id))
+
+
+@router.patch("/{schedule_id}", response_model=ScheduleOut, responses=problems(404))
+def update_schedule(key: Operator, schedule_id: Id, body: ScheduleUpdate,
+                    session: DbSession) -> ScheduleOut:
+    """Change a schedule; a new time counts from now, so no past fire time runs."""
+    schedule = _schedule(session, schedule_id)
+    changes = body.model_dump(exclude_none=True)
+    if {"cron", "timezone"} & changes.keys() or changes.get("enabled") and not schedule.enabled:
+        schedule.last_fire_at = utcnow()
+    for name, value in changes.items():
+        setattr(schedule, name, value)
+    session.flush()
+    return _out(schedule)
+
+
+@router.delete("/{schedule_id}", status_code=204, response_class=Response, responses=problems(404))
+def delete_schedule(key: Operator, schedule_id: Id, session: DbSession) -> None:
+    """Delete a schedule and the record of its runs."""
+    session.delete(_schedule(session, schedule_id))
+
+
+@router.get("/{schedule_id}/runs", response_model=Page[ScheduleRunOut], responses=problems(404))
+def list_runs(key: Reader, schedule_id: Id, session: DbSession, limit: Limit = 50,
+              offset: Offset = 0):
+    """The schedule's runs, newest first, each with its summary."""
+    _schedule(session, schedule_id)
+    query = (select(ScheduleRun).where(ScheduleRun.schedule_id == schedule_id)
+             .order_by(ScheduleRun.fire_at.desc()))
+    return paginate(session, query, ScheduleRunOut, limit, offset, convert=lambda run: {
+        **{c: getattr(run, c) for c in ("id", "schedule_id", "fire_at", "job_id", "started_at",
+                                        "label_job_ids")},
+        **schedules.summary(session, run)})
