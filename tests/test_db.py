@@ -8,7 +8,7 @@ from datetime import UTC, datetime, timedelta, timezone
 
 import pytest
 from sqlalchemy import func, inspect, select, text
-from sqlalchemy.exc import IntegrityError, OperationalError
+from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError
 
 from service.blobs import service as blobs
 from service.blobs.models import BlobChunk
@@ -125,3 +125,21 @@ def test_postgresql_tests_run_in_their_own_schema(database_url):
             assert connection.execute(text("SELECT current_schema()")).scalar().startswith("test_")
     finally:
         db.dispose()
+
+
+
+def test_the_alias_history_is_append_only(db):
+    from service.registry import service as registry
+    from service.registry.models import AliasEvent
+
+    with db.transaction() as session:
+        marker_set = MarkerSet(name="m", labels=["A", "B", "C"])
+        session.add(marker_set)
+        session.flush()
+        artifact = blobs.store_bytes(session, b"model").sha256
+        registry.create_version(session, marker_set.id, artifact_sha256=artifact, params={},
+                                library_versions={}, dataset=[], metrics={})
+    with pytest.raises(DBAPIError, match="append-only"), db.transaction() as session:
+        session.scalars(select(AliasEvent)).one().reason = "rewritten"
+    with pytest.raises(DBAPIError, match="append-only"), db.transaction() as session:
+        session.delete(session.scalars(select(AliasEvent)).one())
