@@ -67,12 +67,17 @@ def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[
     return out, filled, report
 
 
-def rigid_predictions(points: np.ndarray) -> np.ndarray:
-    """Where every missing marker of `[F, M, 3]` should be, carried by its rigid donors (NaN if unknown)."""
+def rigid_predictions(points: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """Where missing markers of `[F, M, 3]` should be, carried by their rigid donors (NaN if unknown).
+
+    Only gaps that touch a `wanted` frame `[F]` are worked out.
+    """
     out = np.full(points.shape, np.nan)
     ranking = rigid_donors(points)
     for m in range(points.shape[1]):
         for start, stop in gaps(~np.isnan(points[:, m, 0]), edges=True):
+            if not wanted[start:stop].any():
+                continue
             values = carried(points, m, ranking, start, stop)
             if values is not None:
                 out[start:stop, m] = values
@@ -91,7 +96,7 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     The score is the spread of the distance plus 2 % of its mean, so that of two nearly
     rigid neighbours the closer one, which carries the marker more faithfully, comes first.
     """
-    sample = points[:: max(1, len(points) // 2000)]
+    sample = points[:: max(1, len(points) // 400)]
     d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
     with np.errstate(invalid="ignore"):
         score = np.nanstd(d, axis=0) + 0.02 * np.nanmean(d, axis=0)

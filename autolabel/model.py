@@ -303,15 +303,16 @@ class Labeller:
             # Short fragments (ghosts, markers seen briefly) are decided again against where the
             # sure markers' rigid neighbours carry each missing marker; without such support
             # they stay unlabelled, since a wrong label costs more than a missing one.
-            known = _gather(points, fragment, np.where(sure, labels, -1), n_markers)
-            near = fill.rigid_predictions(known)
+            known = tracking.trajectories(points, fragment, np.where(sure, labels, -1), n_markers)
+            unsure = ~sure[fragment] & (fragment >= 0)
+            near = fill.rigid_predictions(known, unsure.any(axis=1))
             costs = tracking.fragment_costs(points, fragment, near, self.near_reach)
             again, confidence_again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost,
                                                              fixed=np.where(sure, labels, -1))
             labels, confidence = again, np.where(sure, confidence, confidence_again)
         labels = np.where(confidence >= self.min_confidence, labels, -1)
         step(0.8, "filling gaps")
-        measured = _gather(points, fragment, labels, n_markers)
+        measured = tracking.trajectories(points, fragment, labels, n_markers)
         markers, filled, gap_report = fill.fill_gaps(measured, int(round(self.max_gap * trial.rate)),
                                                      fill.spline_frames(trial.rate))
         extra = _unlabelled(points, fragment, labels, span)
@@ -351,7 +352,7 @@ class Labeller:
 
     def _doubtful(self, labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray) -> np.ndarray:
         """Frames where a measured label lies farther than `reach` from the network's estimate."""
-        far = np.linalg.norm(labelled - estimates, axis=-1) > self.reach
+        far = ((labelled - estimates) ** 2).sum(axis=-1) > self.reach**2
         return (far & ~filled).any(axis=1)
 
     # ---------------------------------------------------------------------------- persistence
@@ -394,18 +395,8 @@ class Labeller:
 
 
 def _turn(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """`points @ matrix` for `[..., 3]` points, as one 2-D product."""
-    return (points.reshape(-1, 3) @ matrix).reshape(points.shape)
-
-
-def _gather(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
-    """Marker trajectories `[F, M, 3]` from the fragments' labels (NaN where a marker has no point)."""
-    frames, slots = np.nonzero(fragment >= 0)
-    label = labels[fragment[frames, slots]]
-    keep = label >= 0
-    out = np.full((len(points), n_markers, 3), np.nan)
-    out[frames[keep], label[keep]] = points[frames[keep], slots[keep]]
-    return out
+    """`points @ matrix` for `[..., 3]` points (written out: much faster than matmul here)."""
+    return points[..., 0:1] * matrix[0] + points[..., 1:2] * matrix[1] + points[..., 2:3] * matrix[2]
 
 
 def _unlabelled(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ import numpy as np
 
 def detect_vertical(points: np.ndarray) -> int:
     """Index of the vertical axis: the one along which the point cloud is tallest in a frame."""
+    points = points[:: max(1, len(points) // 1000)]
     centred = points - np.nanmean(points, axis=1, keepdims=True)
     with np.errstate(invalid="ignore"):
         spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)

@@ -142,6 +142,21 @@ def _fragment_costs(points, fragment, estimates, reach, n_fragments):  # pragma:
     return total
 
 
+def trajectories(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
+    """Marker trajectories `[F, M, 3]` from the fragments' labels (NaN where a marker has no point)."""
+    return _trajectories(points, fragment, labels, n_markers)
+
+
+@njit(cache=True)
+def _trajectories(points, fragment, labels, n_markers):  # pragma: no cover - compiled
+    out = np.full((points.shape[0], n_markers, 3), np.nan)
+    for t in range(points.shape[0]):
+        for j in range(points.shape[1]):
+            if fragment[t, j] >= 0 and labels[fragment[t, j]] >= 0:
+                out[t, labels[fragment[t, j]]] = points[t, j]
+    return out
+
+
 def spans(fragment: np.ndarray) -> np.ndarray:
     """First and last frame `[fragments, 2]` of every fragment."""
     n_fragments = int(fragment.max()) + 1
