@@ -295,21 +295,23 @@ class Labeller:
         seeds = [start + tracking.seed_frame(counts[start:stop], n_markers) for start, stop in parts]
         order = sorted(range(len(seeds)), key=lambda i: -counts[seeds[i]])
         alive = [np.unique(fragment[seeds[i]][fragment[seeds[i]] >= 0]) for i in order]
+        # Long fragments are labelled first, from the network's estimates over their whole life.
+        long = span[:, 1] - span[:, 0] + 1 >= self.sure_length * trial.rate
         costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
-        labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost)
+        labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost, long)
+        labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
         step(0.6, "checking short fragments")
-        sure = (labels >= 0) & (span[:, 1] - span[:, 0] + 1 >= self.sure_length * trial.rate)
+        sure = labels >= 0
         if (~sure).any():
-            # Short fragments (ghosts, markers seen briefly) are decided again against where the
-            # sure markers' rigid neighbours carry each missing marker; without such support
-            # they stay unlabelled, since a wrong label costs more than a missing one.
-            known = tracking.trajectories(points, fragment, np.where(sure, labels, -1), n_markers)
+            # The rest (ghosts, markers seen briefly) are decided against where the sure markers'
+            # rigid neighbours carry each missing marker; without such support they stay
+            # unlabelled, since a wrong label costs more than a missing one.
+            known = tracking.trajectories(points, fragment, labels, n_markers)
             unsure = ~sure[fragment] & (fragment >= 0)
             near = fill.rigid_predictions(known, unsure.any(axis=1))
             costs = tracking.fragment_costs(points, fragment, near, self.near_reach)
-            again, confidence_again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost,
-                                                             fixed=np.where(sure, labels, -1))
-            labels, confidence = again, np.where(sure, confidence, confidence_again)
+            labels, again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost, ~sure, labels)
+            confidence = np.where(sure, confidence, again)
         labels = np.where(confidence >= self.min_confidence, labels, -1)
         step(0.8, "filling gaps")
         measured = tracking.trajectories(points, fragment, labels, n_markers)

@@ -202,10 +202,11 @@ def seed_frame(counts: np.ndarray, n_markers: int) -> int:
 
 
 def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], n_frames: int,
-                  threshold: float, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  threshold: float, among: np.ndarray, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A label for every fragment (-1: none), with no label on two fragments at once, and its confidence.
 
-    Fragments with a `fixed` label (>= 0) keep it. Then, at each seed frame, the fragments
+    Only the fragments `among` (a mask) are decided. Fragments with a `fixed` label (>= 0)
+    keep it and hold it against the others. Then, at each seed frame, the fragments
     alive there are assigned optimally (Hungarian); then every other fragment, longest first,
     takes its cheapest label free over its whole span. A fragment whose cheapest free label
     costs more than `threshold` stays unlabelled. Confidence is 1 - cost / (next free cost),
@@ -214,7 +215,7 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
     n_fragments, n_markers = costs.shape
     label = np.full(n_fragments, -1) if fixed is None else fixed.copy()
     confidence = np.zeros(n_fragments)
-    decided = label >= 0
+    decided = (label >= 0) | ~among
     occupied = np.zeros((n_markers, n_frames), dtype=bool)
 
     def free(f: int) -> np.ndarray:
@@ -227,7 +228,7 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
         confidence[f] = float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
         occupied[m, span[f, 0] : span[f, 1] + 1] = True
 
-    for f in np.flatnonzero(decided):
+    for f in np.flatnonzero(label >= 0):
         occupied[label[f], span[f, 0] : span[f, 1] + 1] = True
         confidence[f] = 1.0
     for alive in seeds:
@@ -250,3 +251,54 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
         if cost[m] <= threshold:
             take(f, m, cost)
     return label, confidence
+
+
+def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray,
+                 estimates: np.ndarray, near: float = 200.0, clear: float = 0.5) -> np.ndarray:
+    """Swap two markers' labels where the swap explains their relative position better.
+
+    The network may misplace two neighbours (markers of one cluster, or a left and a right
+    one) by much the same amount; the difference between them it gets right far more often.
+    For every two markers whose estimates lie within `near` mm, the fragments carrying either
+    label form blocks of overlapping time; in each block, the differences of their points are
+    compared with the differences of the two estimates, as labelled and swapped, and the
+    labels are swapped when that costs less than `clear` times as much. Returns new labels.
+    """
+    labels = labels.copy()
+    sample = estimates[:: max(1, len(points) // 200)]
+    spread = np.median(np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1), axis=0)
+    for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
+        pair = np.flatnonzero((labels == a) | (labels == b))
+        for block in _overlapping_blocks(span, pair):
+            direct = swapped = 0.0
+            for f in block[labels[block] == a]:
+                for g in block[labels[block] == b]:
+                    start, stop = max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1
+                    if stop <= start:
+                        continue
+                    t = np.arange(start, stop)
+                    relative = _fragment_points(points, fragment, f, t) - _fragment_points(points, fragment, g, t)
+                    expected = estimates[t, a] - estimates[t, b]
+                    direct += np.sum((relative - expected) ** 2)
+                    swapped += np.sum((relative + expected) ** 2)
+            if swapped < clear * direct:
+                labels[block] = np.where(labels[block] == a, b, a)
+    return labels
+
+
+def _overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
+    """The members (fragment ids) grouped into blocks whose spans chain together in time."""
+    blocks: list[list[int]] = []
+    end = -1
+    for f in members[np.argsort(span[members, 0], kind="stable")]:
+        if not blocks or span[f, 0] > end:
+            blocks.append([])
+        blocks[-1].append(f)
+        end = max(end, span[f, 1]) if len(blocks[-1]) > 1 else span[f, 1]
+    return [np.array(block) for block in blocks]
+
+
+def _fragment_points(points: np.ndarray, fragment: np.ndarray, f: int, frames: np.ndarray) -> np.ndarray:
+    """The points of fragment `f` at `frames` (all inside its span)."""
+    slots = np.argmax(fragment[frames] == f, axis=1)
+    return points[frames, slots]
