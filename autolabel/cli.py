@@ -31,6 +31,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     label.add_argument("--model", required=True, help="model file from `autolabel train`")
     label.add_argument("--out", required=True, metavar="LABELLED", help="labelled output (.c3d or .trc)")
     label.add_argument("--report", metavar="REPORT.json", help="write the labelling report here")
+    label.add_argument("--min-confidence", type=float, metavar="C",
+                       help="leave fragments labelled with less confidence (0-1) unlabelled (default: the model's, 0)")
     label.set_defaults(handler=_label)
 
     evaluate = commands.add_parser("evaluate", parents=[model_options],
@@ -107,6 +109,8 @@ def _label(args: argparse.Namespace) -> int:
     from autolabel.io import read_trial, write_trial
 
     model = Labeller.load(args.model)
+    if args.min_confidence is not None:
+        model.min_confidence = args.min_confidence
     capture = read_trial(args.capture)
     with tqdm(total=100, desc="labelling", unit="%", disable=None, leave=False) as bar:
         def progress(fraction: float, message: str) -> None:

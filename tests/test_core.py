@@ -159,3 +159,50 @@ def test_loading_a_file_that_is_not_a_model_is_a_clear_error(tmp_path):
 def test_training_needs_shared_markers(running):
     with pytest.raises(TrialError):
         Labeller().fit([])
+
+
+def test_ghosts_near_the_body_take_no_label(model, running):
+    trial = running("subject08", 3)
+    capture, truth = simulate_capture(trial, model.markers_, occlusion_rate=0.5, ghost_rate=0.3,
+                                      heading=None, seed=8)
+    labelled, report = model.label(capture)
+    result = score(labelled, truth, model.markers_)
+    assert result["correct"] >= 0.99 and result["wrong"] <= 0.002, result
+    assert report["unlabelled_fragments"] > 0
+
+
+def test_fragments_below_the_confidence_floor_stay_unlabelled(model, running):
+    capture, _ = simulate_capture(running("subject04", 3), model.markers_, occlusion_rate=0.5, seed=9)
+    _, report = model.label(capture)
+    confidences = sorted(f["confidence"] for f in report["fragments"])
+    floor = confidences[len(confidences) // 4]
+    strict = Labeller.load(_saved(model))
+    strict.min_confidence = floor
+    _, strict_report = strict.label(capture)
+    assert all(f["confidence"] >= floor for f in strict_report["fragments"])
+    assert len(strict_report["fragments"]) < len(report["fragments"])
+
+
+def _saved(model) -> io.BytesIO:
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    return buffer
+
+
+def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragment = tracking.link(capture.points, tracking.motion_guess(capture.points, estimates), 35.0, 70.0, 4.0)
+    span = tracking.spans(fragment)
+    true_labels = np.array([
+        int(np.flatnonzero((np.abs(truth[span[f, 0]] - capture.points[span[f, 0], fragment[span[f, 0]] == f][0])
+                            < 1e-9).all(axis=1))[0])
+        for f in range(len(span))
+    ])
+    a, b = model.markers_.index("RTB2"), model.markers_.index("RTB3")
+    swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
+    repaired = tracking.repair_swaps(capture.points, fragment, swapped, span, estimates)
+    assert np.array_equal(repaired, true_labels)
+    assert np.array_equal(tracking.repair_swaps(capture.points, fragment, true_labels, span, estimates), true_labels)
