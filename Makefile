@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 export AUTOLABEL_TEST_POSTGRES_URL ?= postgresql+psycopg://postgres@127.0.0.1:5432/test
 PIP_FLAGS := -c constraints.txt $(if $(wildcard /opt/wheels),--find-links /opt/wheels)
 
-.PHONY: install test bench
+.PHONY: install test bench run
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -19,3 +19,6 @@ test: install
 
 bench: install
 	$(PY) -m bench
+
+run: install
+	$(VENV)/bin/autolabel run

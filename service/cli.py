@@ -26,7 +26,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def add_service_commands(commands: argparse._SubParsersAction) -> None:
-    """Register `serve`, `worker`, `db` and `keys` on the `autolabel` parser."""
+    """Register `run`, `serve`, `worker`, `db` and `keys` on the `autolabel` parser."""
+    run = commands.add_parser("run", help="migrate, create the first admin key, then serve the "
+                                          "API and a worker pool until Ctrl-C")
+    run.add_argument("--concurrency", "-c", type=int, default=2, help="worker processes (2)")
+    run.set_defaults(handler=_run)
+
     serve = commands.add_parser("serve", help="serve the REST API")
     serve.add_argument("--host", default=None, help="default: AUTOLABEL_HOST (127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="default: AUTOLABEL_PORT (8000)")
@@ -137,6 +142,45 @@ def _serve(args: argparse.Namespace) -> None:
     configure_logging(settings.log_level)
     uvicorn.run(create_app(settings), host=args.host or settings.host, port=args.port or settings.port,
                 log_config=None)
+
+
+@_one_line_errors
+def _run(args: argparse.Namespace) -> int:
+    import signal
+    import subprocess
+    import time
+
+    from sqlalchemy import select
+
+    from service.auth.models import ApiKey
+    from service.auth.service import create_key
+    from service.db import Database, upgrade
+
+    settings = _settings()
+    upgrade(settings.database_url)
+    db = Database(settings.database_url)
+    with db.transaction() as session:
+        first = None if session.scalar(select(ApiKey.id).limit(1)) else \
+            create_key(session, "first admin key", "admin")[1]
+    db.dispose()
+    if first:
+        print(f"first admin key (shown once, keep it safe): {first}", flush=True)
+    # Each child in its own process group: Ctrl-C reaches only this process, which stops them.
+    command = [sys.executable, "-m", "service.cli"]
+    children = [subprocess.Popen([*command, "serve"], process_group=0),
+                subprocess.Popen([*command, "worker", "-c", str(args.concurrency)], process_group=0)]
+    stopping = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda signum, _: stopping.append(signum))
+    while not stopping and all(child.poll() is None for child in children):
+        time.sleep(0.2)
+    for child in children:
+        if child.poll() is None:
+            child.terminate()
+    codes = [child.wait() for child in children]
+    if not stopping:
+        raise RuntimeError(f"a child process exited (serve: {codes[0]}, worker: {codes[1]})")
+    return max(codes)
 
 
 def _database():
