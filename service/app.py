@@ -18,6 +18,7 @@ from service.errors import document_problems, install_handlers
 from service.jobs import workers
 from service.jobs.router import router as jobs
 from service.markersets.router import router as marker_sets
+from service.metrics import router as metrics
 from service.registry.router import aliases
 from service.registry.router import router as models
 from service.schedules.router import router as schedules
@@ -75,6 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_handlers(app)
     for router in (health, marker_sets, trials, models, aliases, sessions, jobs, schedules, keys):
         app.include_router(router, prefix="/api/v1")
+    app.include_router(metrics)
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
 
     def openapi() -> dict:

@@ -1,0 +1,81 @@
+"""`GET /metrics` in Prometheus format, computed from the database at scrape time.
+
+Workers are separate processes, often on other machines; the job table is the one place that
+knows what they all did, so every metric here is a query, not an in-process counter."""
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+from fastapi import APIRouter, Response
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from prometheus_client.core import (CounterMetricFamily, GaugeMetricFamily,
+                                    HistogramMetricFamily)
+from prometheus_client.registry import Collector, CollectorRegistry
+from sqlalchemy import case, func, select
+
+from sqlalchemy.orm import Session
+
+from service.deps import DbSession, Reader
+from service.errors import problems
+from service.jobs.models import STATES, Job
+from service.sessions.models import Capture, LabellingResult
+
+BUCKETS = (0.1, 0.5, 1, 5, 10, 30, 60, 300, 900, 3600)
+"""Upper bounds of the job-duration histogram, in seconds."""
+
+
+def _seconds(start, end, dialect: str):
+    """`end - start` in seconds, as SQL for the database's dialect."""
+    if dialect == "sqlite":
+        return (func.julianday(end) - func.julianday(start)) * 86400.0
+    return func.extract("epoch", end - start)
+
+
+class DatabaseCollector(Collector):
+    """Queue depth per state and kind, job durations, failures and labelled frames."""
+
+    def __init__(self, session: Session):
+        self.session = session
+
+    def collect(self) -> Iterator:
+        depth = GaugeMetricFamily("autolabel_jobs", "Jobs per state and kind.",
+                                  labels=["state", "kind"])
+        failures = CounterMetricFamily("autolabel_job_failures", "Jobs that failed for good.",
+                                       labels=["kind"])
+        durations = HistogramMetricFamily("autolabel_job_duration_seconds",
+                                          "Run time of succeeded jobs (last attempt).",
+                                          labels=["kind"])
+        frames = CounterMetricFamily("autolabel_labelled_frames",
+                                     "Frames of captures labelled; rate() gives frames per second.")
+        session = self.session
+        seconds = _seconds(Job.started_at, Job.finished_at, session.get_bind().dialect.name)
+        counts = {(state, kind): n for state, kind, n in session.execute(
+            select(Job.state, Job.kind, func.count()).group_by(Job.state, Job.kind))}
+        histograms = session.execute(
+            select(Job.kind, func.count(), func.coalesce(func.sum(seconds), 0.0),
+                   *(func.sum(case((seconds <= bound, 1), else_=0)) for bound in BUCKETS))
+            .where(Job.state == "succeeded", Job.started_at.is_not(None))
+            .group_by(Job.kind)).all()
+        labelled = session.scalar(select(func.coalesce(func.sum(Capture.frames), 0))
+                                  .join(LabellingResult, LabellingResult.capture_id == Capture.id))
+        for kind in sorted({kind for _, kind in counts}):
+            for state in STATES:
+                depth.add_metric([state, kind], counts.get((state, kind), 0))
+            failures.add_metric([kind], counts.get(("failed", kind), 0))
+        for kind, count, total, *cumulative in histograms:
+            buckets = [(str(float(b)), n) for b, n in zip(BUCKETS, cumulative)]
+            durations.add_metric([kind], [*buckets, ("+Inf", count)], sum_value=total)
+        frames.add_metric([], labelled)
+        yield from (depth, failures, durations, frames)
+
+
+router = APIRouter(tags=["health"], responses=problems(401, 403))
+
+
+@router.get("/metrics", response_class=Response,
+            responses={200: {"content": {CONTENT_TYPE_LATEST: {}}}})
+def get_metrics(key: Reader, session: DbSession) -> Response:
+    """Prometheus metrics (reader): queue depth, job durations, failures, labelled frames."""
+    registry = CollectorRegistry()
+    registry.register(DatabaseCollector(session))
+    return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)
