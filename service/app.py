@@ -25,6 +25,7 @@ from service.schedules.router import router as schedules
 from service.sessions.router import router as sessions
 from service.settings import Settings
 from service.trials.router import router as trials
+from service import ui
 from service.uploads import BodyLimit
 
 
@@ -77,6 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in (health, marker_sets, trials, models, aliases, sessions, jobs, schedules, keys):
         app.include_router(router, prefix="/api/v1")
     app.include_router(metrics)
+    ui.install(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
 
     def openapi() -> dict:

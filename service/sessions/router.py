@@ -9,8 +9,10 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, File, Form, Query, Request, UploadFile
 from fastapi.responses import Response, StreamingResponse
+import numpy as np
 from sqlalchemy import select
 
+from autolabel import read_trial
 from service.blobs import service as blobs
 from service.deps import (CaptureDep, DbSession, Limit, MarkerSetDep, Offset, Operator, Reader,
                           SessionDep)
@@ -20,6 +22,7 @@ from service.registry import service as registry
 from service.schemas import Name, Page, Text
 from service.sessions.models import Capture, CaptureSession
 from service.jobs.models import Job
+from service.markersets.models import MarkerSet
 from service.jobs.schemas import JobOut
 from service.registry.models import ModelVersion
 from service.sessions.schemas import CaptureOut, Relabel, SessionOut, SessionSummaryOut
@@ -138,6 +141,18 @@ def download_labelled(key: Reader, capture: CaptureDep, session: DbSession, requ
 def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> dict:
     """The latest labelling report: per marker how much was labelled and filled, sections."""
     return _result(session, capture).report
+
+
+@router.get("/captures/{capture_id}/trajectories")
+def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession) -> dict:
+    """The labelled markers' positions per frame for playback: `positions[frame][marker]` is
+    `[x, y, z]` in mm, or null where the marker has no value."""
+    result = _result(session, capture)
+    labels = session.get(MarkerSet, capture.session.marker_set_id).labels
+    trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), markers=labels)
+    points = np.round(trial.points, 1)
+    positions = [[None if np.isnan(p[0]) else p.tolist() for p in frame] for frame in points]
+    return {"labels": labels, "rate": trial.rate, "frames": trial.n_frames, "positions": positions}
 
 
 @router.get("/captures/{capture_id}/marker-count.png", response_class=Response,
