@@ -61,7 +61,7 @@ class Labeller:
         max_acceleration: float = 300.0,
         reach: float = 300.0,
         reject_cost: float = 0.8,
-        sure_length: float = 0.2,
+        sure_length: float = 0.06,
         near_reach: float = 60.0,
         min_confidence: float = 0.0,
         review_confidence: float = 0.3,
