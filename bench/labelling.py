@@ -4,7 +4,6 @@ Run with `make bench` (all benchmarks) or `python -m bench.labelling`.
 """
 from __future__ import annotations
 
-import io
 import tempfile
 import time
 from pathlib import Path
