@@ -16,6 +16,7 @@ from autolabel.trial import TrialError
 from service.db import Database, utcnow
 from service.jobs import workers
 from service.jobs.queue import Lease, LeaseLost, Queue
+from service.logs import job_context
 from service.schedules import service as schedules
 from service.settings import Settings
 from worker.handlers import Handler, JobContext, JobError
@@ -103,6 +104,10 @@ class Worker:
                          tick.payload["schedule_id"], tick.payload["fire_at"])
 
     def _run(self, lease: Lease) -> None:
+        with job_context(lease.job_id, lease.kind):
+            self._run_job(lease)
+
+    def _run_job(self, lease: Lease) -> None:
         job = f"job {lease.job_id} {lease.kind}"
         log.info("%s: running, attempt %d of %d", job, lease.attempt, lease.max_attempts)
         self._running = running = _Running(lease)
