@@ -1,9 +1,10 @@
-"""The README's curl walk-through, run by bash against a real server and workers."""
+"""The README's curl walk-through and Python client, run against a real server and workers."""
 from __future__ import annotations
 
 import os
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import httpx
@@ -14,9 +15,9 @@ from autolabel import read_trial
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def walkthrough() -> str:
-    """The README's one ```sh walkthrough block."""
-    (block,) = re.findall(r"^```sh walkthrough\n(.*?)^```$", README.read_text(), re.M | re.S)
+def readme_block(info: str) -> str:
+    """The README's one fenced block opened with ```<info>."""
+    (block,) = re.findall(rf"^```{info}\n(.*?)^```$", README.read_text(), re.M | re.S)
     return block
 
 
@@ -27,7 +28,7 @@ def test_the_readme_walkthrough(database_url, start_api_server, worker_pool, api
     worker_pool(database_url, 2)
     env = {**os.environ, "AUTOLABEL_URL": server.url, "AUTOLABEL_KEY": api_keys["admin"],
            "DATA": str(data)}
-    script = "set -euo pipefail\n" + walkthrough()
+    script = "set -euo pipefail\n" + readme_block("sh walkthrough")
     done = subprocess.run(["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, f"{done.stdout}\n{done.stderr}"
@@ -49,6 +50,11 @@ def test_the_readme_walkthrough(database_url, start_api_server, worker_pool, api
         assert f'autolabel_job_failures_total{{kind="{kind}"}} 0.0' in text
         assert f'autolabel_job_duration_seconds_count{{kind="{kind}"}} 1.0' in text
         assert f'autolabel_job_duration_seconds_bucket{{kind="{kind}",le="+Inf"}} 1.0' in text
+    client = subprocess.run([sys.executable, "-c", readme_block("python client")], cwd=tmp_path,
+                            env=env, capture_output=True, text=True, timeout=600)
+    assert client.returncode == 0, f"{client.stdout}\n{client.stderr}"
+    assert read_trial(tmp_path / "labelled-python.c3d").labels[:len(labels)] == labels
+
     seconds = float(re.search(r'^autolabel_job_duration_seconds_sum\{kind="train"\} (\S+)$', text,
                               re.M).group(1))
     assert 0.5 < seconds < 600, "training took a real, positive time"
