@@ -116,13 +116,18 @@ def _finished(client: httpx.Client, job_id: int):
     return job if job["state"] in ("succeeded", "failed", "cancelled") else None
 
 
-def _browser_prerequisites() -> None:
-    """Fail, not skip, when the browser cannot run: CI installs both (`.ci/run`)."""
+def _need_npm() -> None:
+    """Fail, not skip, without node and the npm packages: CI installs them (`.ci/run`)."""
+    if shutil.which("node") is None or not (ROOT / "node_modules" / "playwright-core").is_dir():
+        pytest.fail("node or the npm packages are absent: run `npm ci` in the repository root")
+
+
+def _need_browser() -> None:
+    """Fail, not skip, without Debian's chromium: CI installs it (`.ci/run`)."""
     if not Path(CHROMIUM).is_file():
         pytest.fail(f"Debian's chromium is absent at {CHROMIUM}: `apt-get install -y chromium` "
                     "(or set AUTOLABEL_TEST_CHROMIUM)")
-    if shutil.which("node") is None or not (ROOT / "node_modules" / "playwright-core").is_dir():
-        pytest.fail("node or playwright-core is absent: run `npm ci` in the repository root")
+    _need_npm()
 
 
 @pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
@@ -141,7 +146,7 @@ def test_the_page_and_its_modules_are_served(api_server):
 @pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
 def test_the_capture_page_in_a_browser(database_url, start_api_server, worker_pool, api_keys,
                                        wait_for, data, tmp_path):
-    _browser_prerequisites()
+    _need_browser()
     running = data / "hamner2013-running"
     server = start_api_server(database_url)
     worker_pool(database_url, 1)
@@ -203,3 +208,14 @@ def test_the_capture_page_in_a_browser(database_url, start_api_server, worker_po
         for start, stop, _ in report["markers"][name]["gaps_filled"]:
             assert all(len(positions[f][m]) == 3 for f in range(start, stop)), name
     assert all(math.isfinite(v) for frame in positions for p in frame if p for v in p)
+
+
+def test_the_shipped_three_is_the_locked_npm_one():
+    _need_npm()
+    locked = json.loads((ROOT / "package-lock.json").read_text())["packages"]["node_modules/three"]
+    installed = ROOT / "node_modules" / "three"
+    assert json.loads((installed / "package.json").read_text())["version"] == locked["version"]
+    for name in ("three.module.js", "three.core.js"):
+        shipped = ROOT / "service" / "static" / "vendor" / name
+        assert shipped.read_bytes() == (installed / "build" / name).read_bytes(), \
+            f"copy node_modules/three/build/{name} to {shipped}"

@@ -93,9 +93,10 @@ function drawPlot(canvas, report, current) {
   const g = canvas.getContext("2d");
   const counts = report.point_counts;
   const top = Math.max(...counts, 1);
+  const bottom = Math.max(0, Math.min(...counts) - 2);
   const pad = { left: 40 * ratio, right: 10 * ratio, top: 10 * ratio, bottom: 24 * ratio };
   const x = (f) => pad.left + (f / Math.max(1, counts.length - 1)) * (width - pad.left - pad.right);
-  const y = (n) => height - pad.bottom - (n / top) * (height - pad.top - pad.bottom);
+  const y = (n) => height - pad.bottom - ((n - bottom) / (top - bottom)) * (height - pad.top - pad.bottom);
   g.fillStyle = "#fff";
   g.fillRect(0, 0, width, height);
   report.sections.forEach((s, i) => {
@@ -123,7 +124,7 @@ function drawPlot(canvas, report, current) {
   g.fillStyle = "#111";
   g.font = `${11 * ratio}px system-ui, sans-serif`;
   g.fillText(String(top), 4 * ratio, y(top) + 10 * ratio);
-  g.fillText("0", 4 * ratio, y(0));
+  g.fillText(String(bottom), 4 * ratio, y(bottom));
   g.fillText("frame 0", pad.left, height - 6 * ratio);
   g.textAlign = "right";
   g.fillText(`${counts.length - 1}   (red: seed frames, shading: sections)`, width - pad.right, height - 6 * ratio);

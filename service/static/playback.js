@@ -44,14 +44,15 @@ export class Playback {
     this.points = new THREE.BufferGeometry();
     this.points.setAttribute("position", new THREE.Float32BufferAttribute(new Float32Array(3 * markers), 3));
     this.points.setAttribute("color", new THREE.Float32BufferAttribute(new Float32Array(3 * markers), 3));
-    this.scene.add(new THREE.Points(this.points, new THREE.PointsMaterial({ size: 25, vertexColors: true })));
+    this.scene.add(new THREE.Points(this.points, new THREE.PointsMaterial({ size: 7, sizeAttenuation: false, vertexColors: true })));
     this.sticks = new THREE.BufferGeometry();
     this.sticks.setAttribute("position", new THREE.Float32BufferAttribute(new Float32Array(6 * this.links.length), 3));
-    this.scene.add(new THREE.LineSegments(this.sticks, new THREE.LineBasicMaterial({ color: 0x102a43 })));
+    this.scene.add(new THREE.LineSegments(this.sticks, new THREE.LineBasicMaterial({ color: 0x102a43, linewidth: 2 })));
     const all = this.positions.flat().filter(Boolean);
-    const floor = all.reduce((low, p) => Math.min(low, p[1]), Infinity);
-    const grid = new THREE.GridHelper(20000, 40, 0x8899aa, 0xc8d0d8);
-    grid.position.y = floor;
+    const grid = new THREE.GridHelper(8000, 16, 0x8899aa, 0xc8d0d8);
+    grid.position.set(all.reduce((sum, p) => sum + p[0], 0) / all.length,
+      all.reduce((low, p) => Math.min(low, p[1]), Infinity),
+      all.reduce((sum, p) => sum + p[2], 0) / all.length);
     this.scene.add(grid);
   }
 
@@ -105,7 +106,7 @@ export class Playback {
     const seen = now.filter(Boolean);
     if (seen.length) {
       const centre = [0, 1, 2].map((i) => seen.reduce((sum, p) => sum + p[i], 0) / seen.length);
-      this.camera.position.set(centre[0] + 2500, centre[1] + 600, centre[2] + 2500);
+      this.camera.position.set(centre[0] + 1500, centre[1] + 400, centre[2] + 1500);
       this.camera.lookAt(...centre);
     }
     this.renderer.render(this.scene, this.camera);
