@@ -12,11 +12,9 @@ from prometheus_client.core import (CounterMetricFamily, GaugeMetricFamily,
                                     HistogramMetricFamily)
 from prometheus_client.registry import Collector, CollectorRegistry
 from sqlalchemy import case, func, select
-
 from sqlalchemy.orm import Session
 
 from service.deps import DbSession, Reader
-from service.errors import problems
 from service.jobs.models import STATES, Job
 from service.sessions.models import Capture, LabellingResult
 
@@ -69,11 +67,10 @@ class DatabaseCollector(Collector):
         yield from (depth, failures, durations, frames)
 
 
-router = APIRouter(tags=["health"], responses=problems(401, 403))
+router = APIRouter()
 
 
-@router.get("/metrics", response_class=Response,
-            responses={200: {"content": {CONTENT_TYPE_LATEST: {}}}})
+@router.get("/metrics", include_in_schema=False)  # Prometheus text, not part of the JSON API
 def get_metrics(key: Reader, session: DbSession) -> Response:
     """Prometheus metrics (reader): queue depth, job durations, failures, labelled frames."""
     registry = CollectorRegistry()
