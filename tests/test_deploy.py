@@ -107,3 +107,46 @@ def test_an_api_and_two_worker_commands_on_postgresql(database_url, start_api_se
         lines = [line for line in logs.splitlines() if f"job {job['id']} " in line]
         assert lines and all(f" job={job['id']} kind={job['kind']}:" in line for line in lines)
     api.close()
+
+
+def test_metrics_are_read_from_the_job_table(db):
+    from datetime import timedelta
+
+    from prometheus_client import generate_latest
+    from prometheus_client.registry import CollectorRegistry
+
+    from service.db import utcnow
+    from service.jobs.models import Job
+    from service.metrics import DatabaseCollector
+
+    start = utcnow()
+    with db.transaction() as session:
+        for seconds in (0.3, 2, 100):
+            session.add(Job(kind="label", state="succeeded", started_at=start,
+                            finished_at=start + timedelta(seconds=seconds)))
+        session.add_all([Job(kind="label", state="failed"), Job(kind="label", state="queued"),
+                         Job(kind="train", state="running", started_at=start)])
+    with db.transaction() as session:
+        registry = CollectorRegistry()
+        registry.register(DatabaseCollector(session))
+        text = generate_latest(registry).decode()
+    expected = [
+        'autolabel_jobs{kind="label",state="succeeded"} 3.0',
+        'autolabel_jobs{kind="label",state="queued"} 1.0',
+        'autolabel_jobs{kind="label",state="scheduled"} 0.0',
+        'autolabel_jobs{kind="train",state="running"} 1.0',
+        'autolabel_job_failures_total{kind="label"} 1.0',
+        'autolabel_job_failures_total{kind="train"} 0.0',
+        'autolabel_job_duration_seconds_bucket{kind="label",le="0.1"} 0.0',
+        'autolabel_job_duration_seconds_bucket{kind="label",le="0.5"} 1.0',
+        'autolabel_job_duration_seconds_bucket{kind="label",le="5.0"} 2.0',
+        'autolabel_job_duration_seconds_bucket{kind="label",le="60.0"} 2.0',
+        'autolabel_job_duration_seconds_bucket{kind="label",le="300.0"} 3.0',
+        'autolabel_job_duration_seconds_bucket{kind="label",le="+Inf"} 3.0',
+        'autolabel_job_duration_seconds_count{kind="label"} 3.0',
+        "autolabel_labelled_frames_total 0.0",
+    ]
+    assert [line for line in expected if line not in text] == [], text
+    total = float(re.search(r'_duration_seconds_sum\{kind="label"\} (\S+)', text).group(1))
+    assert total == pytest.approx(102.3, abs=0.01)
+    assert 'kind="train",le=' not in text, "a running job has no duration yet"
