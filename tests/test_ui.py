@@ -20,7 +20,8 @@ CHROMIUM = os.environ.get("AUTOLABEL_TEST_CHROMIUM", "/usr/bin/chromium")
 LINKS = [["LASI", "RASI"], ["RASI", "RPSI"], ["RPSI", "LPSI"], ["LPSI", "LASI"], ["C7", "CLAV"],
          ["LACR", "RACR"], ["RASI", "RTH1"], ["RTH1", "RTB1"], ["RTB1", "RCAL"], ["RCAL", "RTOE"],
          ["LASI", "LTH1"], ["LTH1", "LTB1"], ["LTB1", "LCAL"], ["LCAL", "LTOE"], ["RACR", "RLEL"],
-         ["RLEL", "RFAradius"], ["LACR", "LLEL"], ["LLEL", "LFAradius"], ["C7", "RPSI"]]
+         ["RLEL", "RFAradius"], ["LACR", "LLEL"], ["LLEL", "LFAradius"], ["C7", "RPSI"],
+         ["C7", "LPSI"], ["CLAV", "LACR"], ["CLAV", "RACR"], ["LACR", "LASI"], ["RACR", "RASI"]]
 
 # Sign in, upload a broken file (refused, with its message) and then the capture by drag and
 # drop, follow the job to the end, open the capture page, read back what it drew.

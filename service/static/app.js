@@ -1,12 +1,11 @@
 // The single page: a hash router over the pages, and the lists with live progress (polling).
 import { ApiError, apiKey, get, signIn, signOut } from "./api.js";
 import { capturePage } from "./capture.js";
-import { h, progress, table, when } from "./dom.js";
+import { FINISHED, h, progress, table, when } from "./dom.js";
 import { modelsPage } from "./models.js";
 import { uploadForm } from "./upload.js";
 
 const view = document.getElementById("view");
-const FINISHED = ["succeeded", "failed", "cancelled"];
 let poller = null;
 
 /** Call `refresh` every `ms` until the page changes or it returns false. */

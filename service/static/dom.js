@@ -21,13 +21,15 @@ export function table(caption, headings, items, row, empty = "None yet.") {
     h("tbody", {}, items.map((item) => h("tr", {}, row(item).map((cell) => h("td", {}, cell))))));
 }
 
+export const FINISHED = ["succeeded", "failed", "cancelled"];
+
 /** A job's progress as a labelled <progress> and its message. */
 export function progress(job) {
   if (!job) return h("span", { class: "muted" }, "no job");
   const percent = Math.round(job.progress * 100);
   return h("span", {},
     h("progress", { max: 100, value: percent, "aria-label": `job ${job.id} progress` }),
-    ` ${percent}% ${job.progress_message || ""}`,
+    ` ${percent}% ${FINISHED.includes(job.state) ? job.state : job.progress_message}`,
     job.error ? h("span", { class: "error" }, ` ${job.error}`) : null);
 }
 

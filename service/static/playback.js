@@ -106,7 +106,7 @@ export class Playback {
     const seen = now.filter(Boolean);
     if (seen.length) {
       const centre = [0, 1, 2].map((i) => seen.reduce((sum, p) => sum + p[i], 0) / seen.length);
-      this.camera.position.set(centre[0] + 1500, centre[1] + 400, centre[2] + 1500);
+      this.camera.position.set(centre[0] + 2000, centre[1] + 250, centre[2] + 2000);
       this.camera.lookAt(...centre);
     }
     this.renderer.render(this.scene, this.camera);
