@@ -30,6 +30,7 @@ export async function capturePage(view, id) {
       onclick: () => download(`/captures/${id}/labelled.c3d`, `${stem}.labelled.c3d`) }, "Download labelled C3D")),
     h("h2", {}, "Marker count"), plot,
     h("h2", {}, "Playback"), scene,
+    h("p", { class: "muted" }, "Blue: measured samples; orange: filled ones. The view follows the subject."),
     h("div", { class: "controls" }, play,
       h("label", { for: "frame" }, "Frame"), frame, frameText,
       h("label", { for: "speed" }, "Speed"), speed),
