@@ -145,7 +145,8 @@ def _serve(args: argparse.Namespace) -> None:
 
 
 @_one_line_errors
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace) -> None:
+    """Migrate, make the first admin key if there is none, then serve and work until a signal."""
     import signal
     import subprocess
     import time
@@ -165,22 +166,24 @@ def _run(args: argparse.Namespace) -> int:
     db.dispose()
     if first:
         print(f"first admin key (shown once, keep it safe): {first}", flush=True)
+    stopping = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda signum, _: stopping.append(signum))
     # Each child in its own process group: Ctrl-C reaches only this process, which stops them.
     command = [sys.executable, "-m", "service.cli"]
     children = [subprocess.Popen([*command, "serve"], process_group=0),
                 subprocess.Popen([*command, "worker", "-c", str(args.concurrency)], process_group=0)]
-    stopping = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda signum, _: stopping.append(signum))
     while not stopping and all(child.poll() is None for child in children):
         time.sleep(0.2)
     for child in children:
         if child.poll() is None:
             child.terminate()
-    codes = [child.wait() for child in children]
-    if not stopping:
-        raise RuntimeError(f"a child process exited (serve: {codes[0]}, worker: {codes[1]})")
-    return max(codes)
+    serve, worker = (child.wait() for child in children)
+    if serve == -signal.SIGTERM:  # uvicorn shuts down, then re-raises the signal it caught
+        serve = 0
+    if not stopping or serve or worker:
+        what = "stopped" if stopping else "a child process exited"
+        raise RuntimeError(f"{what}: exit codes serve {serve}, worker {worker}")
 
 
 def _database():
