@@ -29,7 +29,8 @@ def add_service_commands(commands: argparse._SubParsersAction) -> None:
     """Register `run`, `serve`, `worker`, `db` and `keys` on the `autolabel` parser."""
     run = commands.add_parser("run", help="migrate, create the first admin key, then serve the "
                                           "API and a worker pool until Ctrl-C")
-    run.add_argument("--concurrency", "-c", type=int, default=2, help="worker processes (2)")
+    run.add_argument("--concurrency", "-c", type=int, default=None,
+                     help="worker processes (default: AUTOLABEL_WORKER_CONCURRENCY, 2)")
     run.set_defaults(handler=_run)
 
     serve = commands.add_parser("serve", help="serve the REST API")
@@ -171,8 +172,9 @@ def _run(args: argparse.Namespace) -> None:
         signal.signal(signum, lambda signum, _: stopping.append(signum))
     # Each child in its own process group: Ctrl-C reaches only this process, which stops them.
     command = [sys.executable, "-m", "service.cli"]
-    children = [subprocess.Popen([*command, "serve"], process_group=0),
-                subprocess.Popen([*command, "worker", "-c", str(args.concurrency)], process_group=0)]
+    concurrency = str(args.concurrency or settings.worker_concurrency)
+    children = [subprocess.Popen(argv, process_group=0)
+                for argv in ([*command, "serve"], [*command, "worker", "-c", concurrency])]
     while not stopping and all(child.poll() is None for child in children):
         time.sleep(0.2)
     for child in children:
