@@ -56,6 +56,9 @@ async function drop(page, name, base64) {
   try {
     step("1. sign in");
     await page.goto(env.BASE_URL);
+    await page.getByLabel("API key").fill("al_not-a-key");
+    await page.getByRole("button", { name: "Sign in" }).click();
+    const wrongKey = await page.locator("[role=alert]:not(:empty)").textContent();
     await page.getByLabel("API key").fill(env.API_KEY);
     await page.getByRole("button", { name: "Sign in" }).click();
     await page.getByRole("heading", { name: "Marker sets" }).waitFor();
@@ -100,7 +103,13 @@ async function drop(page, name, base64) {
     await page.getByRole("button", { name: "Pause" }).click();
     result.frameAfterPlay = await page.locator("#frame").inputValue();
     await page.screenshot({ path: env.SCREENSHOT, fullPage: true });
-    console.log(JSON.stringify({ ...result, refusal, progress, problems }));
+
+    step("the model page, as an operator");
+    await page.goto(`${env.BASE_URL}/#/marker-sets/${env.MARKER_SET_ID}/models`);
+    await page.getByRole("heading", { name: "Alias history" }).waitFor();
+    const versions = await page.locator("table").first().innerText();
+    const moves = await page.getByRole("button", { name: /Make v|Roll back/ }).count();
+    console.log(JSON.stringify({ ...result, wrongKey, refusal, progress, versions, moves, problems }));
   } catch (error) {
     await page.screenshot({ path: env.SCREENSHOT, fullPage: true }).catch(() => {});
     console.error(`[browser] failed: ${error.stack}\npage errors: ${problems.join("\n")}`);
@@ -175,6 +184,7 @@ def test_the_capture_page_in_a_browser(database_url, start_api_server, worker_po
     env = {**os.environ, "NODE_PATH": str(ROOT / "node_modules"), "CHROMIUM": CHROMIUM,
            "PROFILE": str(tmp_path / "chromium-profile"), "BASE_URL": server.url,
            "API_KEY": api_keys["operator"], "MARKER_SET": marker_set["name"],
+           "MARKER_SET_ID": str(marker_set["id"]),
            "CAPTURE": str(tmp_path / "capture.c3d"), "SCREENSHOT": str(screenshot)}
     (tmp_path / "browser.cjs").write_text(BROWSER_SCRIPT)
     browser = subprocess.run(["node", str(tmp_path / "browser.cjs")], env=env, capture_output=True,
@@ -184,11 +194,14 @@ def test_the_capture_page_in_a_browser(database_url, start_api_server, worker_po
     shown = json.loads(browser.stdout)
 
     assert shown["problems"] == [], "no script errors on the pages"
+    assert "unknown or revoked API key" in shown["wrongKey"]
     assert "broken.c3d" in shown["refusal"], "a refused file shows the server's message"
     assert shown["progress"] == "100"
     assert shown["drawn"] > 0.01 * shown["plotPixels"], "the marker-count plot is drawn"
     assert shown["webgl"], "the 3-D view got a WebGL context"
     assert int(shown["frameAfterPlay"]) > 0, "playing moves the frame"
+    assert "v1" in shown["versions"] and "production" in shown["versions"]
+    assert shown["moves"] == 0, "only admins get promote and rollback buttons"
 
     report = admin.get(f"/captures/{shown['capture']}/report").json()
     tracks = shown["tracks"]
