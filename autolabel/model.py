@@ -62,7 +62,7 @@ class Labeller:
         reach: float = 300.0,
         reject_cost: float = 0.8,
         sure_length: float = 0.06,
-        near_reach: float = 60.0,
+        near_reach: float = 45.0,
         min_confidence: float = 0.0,
         review_confidence: float = 0.3,
         max_gap: float = 0.2,
@@ -300,10 +300,11 @@ class Labeller:
         costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost, long)
         labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
-        step(0.6, "checking short fragments")
-        sure = labels >= 0
+        step(0.6, "checking fragments")
+        sure = (labels >= 0) & np.isin(np.arange(len(span)), np.concatenate(alive))
         if (~sure).any():
-            # The rest (ghosts, markers seen briefly) are decided against where the sure markers'
+            # Fragments labelled at a seed frame are sure. The rest (markers seen again after a
+            # gap, ghosts, markers seen briefly) are decided against where the sure markers'
             # rigid neighbours carry each missing marker; without such support they stay
             # unlabelled, since a wrong label costs more than a missing one.
             known = tracking.trajectories(points, fragment, labels, n_markers)

@@ -28,6 +28,7 @@ ENDPOINTS = {
     ("GET", "/captures/{capture_id}/labelled.c3d"): "reader",
     ("GET", "/captures/{capture_id}/report"): "reader",
     ("GET", "/captures/{capture_id}/marker-count.png"): "reader",
+    ("GET", "/captures/{capture_id}/trajectories"): "reader",
     ("GET", "/jobs"): "reader",
     ("GET", "/jobs/{job_id}"): "reader",
     ("POST", "/jobs/{job_id}/cancel"): "operator",
