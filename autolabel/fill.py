@@ -1,6 +1,8 @@
 """Gap filling of labelled trajectories."""
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.interpolate import CubicSpline
 
@@ -98,7 +100,8 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     """
     sample = points[:: max(1, len(points) // 400)]
     d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
-    with np.errstate(invalid="ignore"):
+    with warnings.catch_warnings():  # pairs never seen together: NaN, ranked last below
+        warnings.simplefilter("ignore", RuntimeWarning)
         score = np.nanstd(d, axis=0) + 0.02 * np.nanmean(d, axis=0)
     score[np.isnan(score)] = np.inf
     np.fill_diagonal(score, np.inf)
