@@ -265,24 +265,19 @@ def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, s
     labels are swapped when that costs less than `clear` times as much. Returns new labels.
     """
     labels = labels.copy()
+    tracks = trajectories(points, fragment, labels, estimates.shape[1])
     sample = estimates[:: max(1, len(points) // 200)]
     spread = np.median(np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
-        pair = np.flatnonzero((labels == a) | (labels == b))
-        for block in _overlapping_blocks(span, pair):
-            direct = swapped = 0.0
-            for f in block[labels[block] == a]:
-                for g in block[labels[block] == b]:
-                    start, stop = max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1
-                    if stop <= start:
-                        continue
-                    t = np.arange(start, stop)
-                    relative = _fragment_points(points, fragment, f, t) - _fragment_points(points, fragment, g, t)
-                    expected = estimates[t, a] - estimates[t, b]
-                    direct += np.sum((relative - expected) ** 2)
-                    swapped += np.sum((relative + expected) ** 2)
+        for block in _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
+            frames = slice(span[block, 0].min(), span[block, 1].max() + 1)
+            relative = tracks[frames, a] - tracks[frames, b]  # NaN where either is missing
+            expected = estimates[frames, a] - estimates[frames, b]
+            direct = np.nansum((relative - expected) ** 2)
+            swapped = np.nansum((relative + expected) ** 2)
             if swapped < clear * direct:
                 labels[block] = np.where(labels[block] == a, b, a)
+                tracks[frames, a], tracks[frames, b] = tracks[frames, b].copy(), tracks[frames, a].copy()
     return labels
 
 
@@ -296,9 +291,3 @@ def _overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarra
         blocks[-1].append(f)
         end = max(end, span[f, 1]) if len(blocks[-1]) > 1 else span[f, 1]
     return [np.array(block) for block in blocks]
-
-
-def _fragment_points(points: np.ndarray, fragment: np.ndarray, f: int, frames: np.ndarray) -> np.ndarray:
-    """The points of fragment `f` at `frames` (all inside its span)."""
-    slots = np.argmax(fragment[frames] == f, axis=1)
-    return points[frames, slots]

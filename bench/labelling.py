@@ -4,6 +4,7 @@ Run with `make bench` (all benchmarks) or `python -m bench.labelling`.
 """
 from __future__ import annotations
 
+import dataclasses
 import tempfile
 import time
 from pathlib import Path
@@ -11,6 +12,7 @@ from pathlib import Path
 import c3d
 import numpy as np
 import torch
+from scipy.interpolate import CubicSpline
 
 from autolabel import Labeller, Trial, read_trial, trial_bytes
 from autolabel.simulate import evaluate, overall, simulate_capture
@@ -30,6 +32,13 @@ def walking(*subjects: str) -> list[Trial]:
     return [read_trial(p) for s in subjects for p in sorted((WALKING / s).glob("*_C*.c3d"))]
 
 
+def resampled(trial: Trial, rate: float) -> Trial:
+    """The trial at another frame rate (cubic spline in time; the shared running trials have no gaps)."""
+    time = np.arange(trial.n_frames) / trial.rate
+    points = CubicSpline(time, trial.points, axis=0)(np.arange(0.0, time[-1], 1.0 / rate))
+    return dataclasses.replace(trial, points=points, rate=rate)
+
+
 def accuracy_rows() -> list[tuple]:
     """(data, configuration, condition, correct, wrong, missing) for every cross-subject case."""
     walkers = sorted(p.name for p in WALKING.iterdir() if p.is_dir())
@@ -37,7 +46,8 @@ def accuracy_rows() -> list[tuple]:
         ("running: train 01-03, label 04+08", running("subject01", "subject02", "subject03"), running("subject04", "subject08")),
         ("walking: train 3 subjects, label 3", walking(*walkers[:3]), walking(*walkers[3:])),
         ("rate: train 100 Hz (01,03,04), label 120 Hz (02)", running("subject01", "subject03", "subject04"), running("subject02")),
-        ("rate: train 120 Hz (02), label 100 Hz (08)", running("subject02"), running("subject08")),
+        ("rate: train 120 Hz (01,03,04 resampled), label 100 Hz (08)",
+         [resampled(t, 120.0) for t in running("subject01", "subject03", "subject04")], running("subject08")),
     ]
     conditions = {"shuffled": {}, "occluded 0.5/s": {"occlusion_rate": 0.5}}
     rows = []
@@ -49,7 +59,7 @@ def accuracy_rows() -> list[tuple]:
             for condition, options in conditions.items():
                 total = overall(evaluate(model, test, heading=None, **options))
                 rows.append((name, config_name, condition, total["correct"], total["wrong"], total["missing"]))
-                print(f"  {name:<50} {config_name:<15} {condition:<15} {total['correct']:9.3%}", flush=True)
+                print(f"  {name:<60} {config_name:<15} {condition:<15} {total['correct']:9.3%}", flush=True)
     return rows
 
 
@@ -96,9 +106,9 @@ def main() -> None:
     training = time.perf_counter() - start
     speed = throughput(model)
     print()
-    print(f"{'case':<50} {'model':<15} {'capture':<15} {'correct':>9} {'wrong':>8} {'missing':>8}")
+    print(f"{'case':<60} {'model':<15} {'capture':<15} {'correct':>9} {'wrong':>8} {'missing':>8}")
     for name, config, condition, correct, wrong, missing in rows:
-        print(f"{name:<50} {config:<15} {condition:<15} {correct:9.3%} {wrong:8.3%} {missing:8.3%}")
+        print(f"{name:<60} {config:<15} {condition:<15} {correct:9.3%} {wrong:8.3%} {missing:8.3%}")
     print()
     print(f"{'measure':<58} {'value':>12} {'target':>10}")
     print(f"{'labelling throughput, 1 core, %d frames x %d points (frames/s)' % (speed['frames'], speed['points']):<58} {speed['fps']:>12,.0f} {'>= 20,000':>10}")
