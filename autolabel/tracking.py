@@ -269,15 +269,16 @@ def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, s
     sample = estimates[:: max(1, len(points) // 200)]
     spread = np.median(np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
-        for block in _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
-            frames = slice(span[block, 0].min(), span[block, 1].max() + 1)
-            relative = tracks[frames, a] - tracks[frames, b]  # NaN where either is missing
-            expected = estimates[frames, a] - estimates[frames, b]
-            direct = np.nansum((relative - expected) ** 2)
-            swapped = np.nansum((relative + expected) ** 2)
-            if swapped < clear * direct:
+        blocks = _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
+        relative = tracks[:, a] - tracks[:, b]  # NaN where either is missing
+        expected = estimates[:, a] - estimates[:, b]
+        direct = np.concatenate([[0.0], np.cumsum(np.nan_to_num(((relative - expected) ** 2).sum(axis=1)))])
+        swapped = np.concatenate([[0.0], np.cumsum(np.nan_to_num(((relative + expected) ** 2).sum(axis=1)))])
+        for block in blocks:
+            start, stop = span[block, 0].min(), span[block, 1].max() + 1
+            if swapped[stop] - swapped[start] < clear * (direct[stop] - direct[start]):
                 labels[block] = np.where(labels[block] == a, b, a)
-                tracks[frames, a], tracks[frames, b] = tracks[frames, b].copy(), tracks[frames, a].copy()
+                tracks[start:stop, [a, b]] = tracks[start:stop, [b, a]]
     return labels
 
 
