@@ -21,9 +21,9 @@ from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
-from sqlalchemy import create_engine, func, select, text
+from sqlalchemy import func, select
 
-from service.db import Database, upgrade, with_search_path
+from service.db import Database, migrated_schema, upgrade
 from service.jobs import workers
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
@@ -41,18 +41,8 @@ def fresh_database(kind: str, folder: Path) -> Iterator[str]:
         upgrade(url)
         yield url
         return
-    schema = f"bench_{uuid.uuid4().hex[:12]}"
-    admin = create_engine(POSTGRES, isolation_level="AUTOCOMMIT")
-    with admin.connect() as connection:
-        connection.execute(text(f'CREATE SCHEMA "{schema}"'))
-    try:
-        url = with_search_path(POSTGRES, schema)
-        upgrade(url)
+    with migrated_schema(POSTGRES, "bench") as url:
         yield url
-    finally:
-        with admin.connect() as connection:
-            connection.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
-        admin.dispose()
 
 
 @contextmanager

@@ -1,7 +1,9 @@
 """Database plumbing: the declarative base, engines for SQLite and PostgreSQL, and migrations."""
 from __future__ import annotations
 
-from contextlib import AbstractContextManager
+import uuid
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -149,6 +151,26 @@ def upgrade(url: str, revision: str = "head") -> None:
     from alembic import command
 
     command.upgrade(alembic_config(url), revision)
+
+
+@contextmanager
+def migrated_schema(url: str, prefix: str) -> Iterator[str]:
+    """A new, migrated schema on the PostgreSQL at `url`, dropped on exit; yields its URL.
+
+    Tests and benchmarks use it to get an empty database of their own on a shared server.
+    """
+    schema = f"{prefix}_{uuid.uuid4().hex[:12]}"
+    admin = create_engine(url, isolation_level="AUTOCOMMIT")
+    with admin.connect() as connection:
+        connection.execute(text(f'CREATE SCHEMA "{schema}"'))
+    try:
+        scoped = with_search_path(url, schema)
+        upgrade(scoped)
+        yield scoped
+    finally:
+        with admin.connect() as connection:
+            connection.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+        admin.dispose()
 
 
 def downgrade(url: str, revision: str) -> None:

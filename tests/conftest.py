@@ -20,9 +20,7 @@ import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-import uuid  # noqa: E402
 
-from sqlalchemy import create_engine, text  # noqa: E402
 
 FAST_QUEUE = {
     "AUTOLABEL_LEASE_SECONDS": "2",
@@ -37,7 +35,7 @@ FAST_QUEUE = {
 def database_url(request, tmp_path):
     """The URL of a freshly migrated, empty database: a SQLite file, or on the PostgreSQL of
     AUTOLABEL_TEST_POSTGRES_URL a new schema, dropped afterwards."""
-    from service.db import upgrade, with_search_path
+    from service.db import migrated_schema, upgrade
 
     if request.param == "sqlite":
         url = f"sqlite:///{tmp_path / 'autolabel.db'}"
@@ -47,18 +45,8 @@ def database_url(request, tmp_path):
     base = os.environ.get("AUTOLABEL_TEST_POSTGRES_URL")
     if not base:
         pytest.skip("AUTOLABEL_TEST_POSTGRES_URL is not set (`make test` and .ci/run set it)")
-    schema = f"test_{uuid.uuid4().hex[:12]}"
-    admin = create_engine(base, isolation_level="AUTOCOMMIT")
-    with admin.connect() as connection:
-        connection.execute(text(f'CREATE SCHEMA "{schema}"'))
-    url = with_search_path(base, schema)
-    try:
-        upgrade(url)
+    with migrated_schema(base, "test") as url:
         yield url
-    finally:
-        with admin.connect() as connection:
-            connection.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
-        admin.dispose()
 
 
 @pytest.fixture
