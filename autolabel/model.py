@@ -209,18 +209,24 @@ class Labeller:
         return running
 
     # ---------------------------------------------------------------------------- estimation
-    def _predict(self, body: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Estimated marker positions `[F, M, 3]` (body frame, mm) for body-frame points `[F, N, 3]`."""
+    def _predict(self, centred: np.ndarray, turn: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Estimated marker positions `[F, M, 3]` for centred points `[F, N, 3]` (world axes, mm).
+
+        `turn` takes world axes to the body frame (body = world @ turn), whose box is `lo`-`hi`.
+        """
         grid = np.asarray(self.grid, dtype=np.float64)
         to_units = torch.as_tensor(grid / (hi - lo), dtype=torch.float32)
         origin = torch.as_tensor(lo, dtype=torch.float32)
+        forward = torch.as_tensor(turn, dtype=torch.float32)
         s = self.scaling_
         out = []
         with torch.no_grad():
-            for chunk in torch.split(torch.as_tensor(body, dtype=torch.float32), 8192):
-                readings = _scale(sensor_readings((chunk - origin) * to_units, self.grid), s["in_lo"], s["in_hi"])
-                out.append(_unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3))
-        return (torch.cat(out) / to_units + origin).double().numpy()
+            for chunk in torch.split(torch.as_tensor(centred, dtype=torch.float32), 2048):
+                units = (chunk @ forward - origin) * to_units
+                readings = _scale(sensor_readings(units, self.grid), s["in_lo"], s["in_hi"])
+                body = _unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3)
+                out.append((body / to_units + origin) @ forward.T)
+        return torch.cat(out).double().numpy()
 
     def estimate(self, points: np.ndarray, vertical: int) -> tuple[np.ndarray, float]:
         """Network estimates `[F, M, 3]` (world mm) for anonymous points, and the heading used.
@@ -235,30 +241,28 @@ class Labeller:
         box_sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), 2000)).astype(int)]]
 
         def misfit(heading: float) -> float:
-            body = sample @ rotation(vertical, heading)
-            lo, hi = box(body, self.box_quantile)
-            est = self._predict(body, lo, hi)
-            d = np.linalg.norm(est[:, :, None] - body[:, None], axis=-1)  # [F, M, N]
+            turn = rotation(vertical, heading)
+            est = self._predict(sample, turn, *box(sample @ turn, self.box_quantile))
+            d = np.linalg.norm(est[:, :, None] - sample[:, None], axis=-1)  # [F, M, N]
             d = np.minimum(np.nan_to_num(d, nan=1e9), 150.0)
             return float(d.min(axis=2).mean() + d.min(axis=1).mean())
 
         candidates = np.radians(np.arange(0, 360, 30.0))
         heading = min(candidates, key=misfit)
         for _ in range(3):
-            heading += self._heading_correction(sample @ rotation(vertical, heading))
+            heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
-        lo, hi = box(box_sample @ turn, self.box_quantile)
-        est = self._predict(_turn(centred, turn), lo, hi)
-        return _turn(est, turn.T) + centre[:, None], float(heading)
+        est = self._predict(centred, turn, *box(box_sample @ turn, self.box_quantile))
+        return est + centre[:, None], float(heading)
 
-    def _heading_correction(self, body: np.ndarray) -> float:
-        """Angle that turns body-frame points onto the training shape, after pairing them with estimates.
+    def _heading_correction(self, centred: np.ndarray, turn: np.ndarray) -> float:
+        """Angle that turns the body frame `turn` onto the training shape, after pairing points with estimates.
 
         The paired points give the subject's mean shape, whose Procrustes angle to the mean
         shape of the training trials corrects a heading known only roughly.
         """
-        lo, hi = box(body, self.box_quantile)
-        est = self._predict(body, lo, hi)
+        body = centred @ turn
+        est = self._predict(centred, turn, *box(body, self.box_quantile)) @ turn
         paired = np.full_like(est, np.nan)
         for f in range(len(body)):
             valid = np.flatnonzero(~np.isnan(body[f, :, 0]))
@@ -288,7 +292,7 @@ class Labeller:
         dt = 1.0 / trial.rate
         gate = self.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
         step(0.2, "tracking")
-        fragment = tracking.link(points, tracking.motion_guess(points, estimates), gate, 2 * gate, 2 * self.noise)
+        fragment = tracking.link(points, estimates, gate, 2 * gate, 2 * self.noise)
         span = tracking.spans(fragment)
         counts = valid.sum(axis=1)
         parts = tracking.sections(counts)
@@ -310,7 +314,7 @@ class Labeller:
             known = tracking.trajectories(points, fragment, labels, n_markers)
             unsure = ~sure[fragment] & (fragment >= 0)
             near = fill.rigid_predictions(known, unsure.any(axis=1))
-            costs = tracking.fragment_costs(points, fragment, near, self.near_reach)
+            costs = tracking.fragment_costs(points, fragment, near, self.near_reach, ~sure)
             labels, again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost, ~sure, labels)
             confidence = np.where(sure, confidence, again)
         labels = np.where(confidence >= self.min_confidence, labels, -1)
@@ -395,11 +399,6 @@ class Labeller:
         model.metrics_ = state["metrics"]
         model.versions_ = state["versions"]
         return model
-
-
-def _turn(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
-    """`points @ matrix` for `[..., 3]` points (written out: much faster than matmul here)."""
-    return points[..., 0:1] * matrix[0] + points[..., 1:2] * matrix[1] + points[..., 2:3] * matrix[2]
 
 
 def _unlabelled(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray) -> np.ndarray:

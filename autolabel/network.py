@@ -16,9 +16,9 @@ def sensor_readings(box_points: torch.Tensor, grid: tuple[int, int, int]) -> tor
     factors = []
     for axis, n in enumerate(grid):
         centres = torch.arange(n, dtype=pts.dtype, device=pts.device) + 0.5
-        factors.append(torch.exp(-(pts[..., axis : axis + 1] - centres) ** 2) * valid)
+        factors.append(torch.exp(-(pts[..., axis : axis + 1] - centres) ** 2))
     fx, fy, fz = factors
-    xy = (fx.unsqueeze(-1) * fy.unsqueeze(-2)).flatten(2)  # [B, N, gx*gy]
+    xy = ((fx * valid).unsqueeze(-1) * fy.unsqueeze(-2)).flatten(2)  # [B, N, gx*gy], absent points 0
     return torch.bmm(xy.transpose(1, 2), fz).flatten(1)  # [B, gx*gy*gz]
 
 

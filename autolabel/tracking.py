@@ -8,81 +8,75 @@ from scipy.optimize import linear_sum_assignment
 UNREACHABLE = 1e9
 
 
-def motion_guess(points: np.ndarray, estimates: np.ndarray) -> np.ndarray:
-    """Displacement to the next frame `[F, N, 3]` guessed for every point slot.
-
-    It is the motion of the network estimate nearest to the point: the estimates err by much
-    more than their frame-to-frame motion does, so a fragment that has just begun can still
-    predict where it goes next.
-    """
-    return _motion_guess(points, estimates)
-
-
-@njit(cache=True)
-def _motion_guess(points, estimates):  # pragma: no cover - compiled
-    n_frames, n_slots, _ = points.shape
-    guess = np.zeros((n_frames, n_slots, 3))
-    for t in range(n_frames - 1):
-        for j in range(n_slots):
-            if np.isnan(points[t, j, 0]):
-                continue
-            nearest, best = 0, np.inf
-            for m in range(estimates.shape[1]):
-                d = _squared(points[t, j], estimates[t, m])
-                if d < best:
-                    nearest, best = m, d
-            guess[t, j] = estimates[t + 1, nearest] - estimates[t, nearest]
-    return guess
-
-
-@njit(cache=True, inline="always")
-def _squared(a, b):  # pragma: no cover - compiled
-    return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2
-
-
-def link(points: np.ndarray, guess: np.ndarray, gate: float, guess_gate: float, margin: float) -> np.ndarray:
+def link(points: np.ndarray, estimates: np.ndarray, gate: float, guess_gate: float, margin: float) -> np.ndarray:
     """Join points frame to frame into fragments; returns the fragment id of every slot `[F, N]`.
 
     A fragment predicts its next position from its own motion (its last displacement) or,
-    when it has just begun, from `guess` (a displacement per frame taken from the network's
-    estimates), within `gate` or `guess_gate`. A link joins a prediction and a point that are
-    each other's nearest, and only when no other point or prediction lies within twice the
-    link's distance plus `margin` (once its distance for a guessed motion, which errs more):
-    fragments end rather than swap. Such links are what an optimal assignment would choose,
-    so none is needed. Distances are in mm.
+    when it has just begun, from the motion of the network estimate nearest to it (the
+    estimates err by much more than their frame-to-frame motion does), within `gate` or
+    `guess_gate`. A link joins a prediction and a point that are each other's nearest, and
+    only when no other point or prediction lies within twice the link's distance plus
+    `margin` (once its distance for a guessed motion, which errs more): fragments end rather
+    than swap. Such links are what an optimal assignment would choose, so none is needed.
+    Distances are in mm.
     """
-    return _link(points, guess, gate, guess_gate, margin)
+    sample = points[:: max(1, len(points) // 100)]
+    axis = int(np.nanargmax(np.nanstd(sample - np.nanmean(sample, axis=1, keepdims=True), axis=(0, 1))))
+    order = np.argsort(points[..., axis], axis=1)  # NaN last
+    return _link(points, estimates, gate, guess_gate, margin, axis, order)
 
 
 @njit(cache=True)
-def _link(points, guess, gate, guess_gate, margin):  # pragma: no cover - compiled
+def _link(points, estimates, gate, guess_gate, margin, axis, order):  # pragma: no cover - compiled
     n_frames, n_slots, _ = points.shape
+    # Pairs farther apart than `reach` cannot link, nor stop a link: only pairs whose
+    # coordinates along `axis` lie within `reach` of each other are measured: a sweep over
+    # the points in `order` (sorted along `axis`) and the predictions, kept sorted likewise.
+    reach = max(2 * gate, guess_gate) + margin
+    rows = np.arange(n_slots)
     fragment = np.full((n_frames, n_slots), -1, dtype=np.int64)
     predicted = np.full((n_slots, 3), np.nan)  # where each slot of the frame before goes next
     moving = np.zeros(n_slots, dtype=np.bool_)
-    d = np.empty((n_slots, n_slots))  # squared distances, prediction i to point j
-    row_best = np.empty(n_slots, dtype=np.int64)
-    row_second = np.empty(n_slots)
+    new_moving = np.zeros(n_slots, dtype=np.bool_)
+    source_of = np.full(n_slots, -1)
+    # nearest and second-nearest squared distances: per prediction (row) and per point (column)
+    row_best, row_first, row_second = np.empty(n_slots, np.int64), np.empty(n_slots), np.empty(n_slots)
+    col_best, col_first, col_second = np.empty(n_slots, np.int64), np.empty(n_slots), np.empty(n_slots)
     next_id = 0
     for t in range(n_frames):
-        for i in range(n_slots):
-            for j in range(n_slots):
-                if np.isnan(predicted[i, 0]) or np.isnan(points[t, j, 0]):
-                    d[i, j] = np.inf
-                else:
-                    d[i, j] = _squared(predicted[i], points[t, j])
-            row_best[i], _, row_second[i] = _two_smallest(d[i])
-        new_moving = np.zeros(n_slots, dtype=np.bool_)
-        source_of = np.full(n_slots, -1)
+        row_best[:], row_first[:], row_second[:] = -1, np.inf, np.inf
+        col_best[:], col_first[:], col_second[:] = -1, np.inf, np.inf
+        _sort(predicted[:, axis], rows)
+        low = 0
+        for j in order[t]:
+            x = points[t, j, axis]
+            if np.isnan(x):
+                break
+            while low < n_slots and predicted[rows[low], axis] < x - reach:
+                low += 1
+            for k in range(low, n_slots):
+                i = rows[k]
+                if not predicted[i, axis] <= x + reach:  # also stops at NaN
+                    break
+                d = _squared(predicted[i], points[t, j])
+                if d < row_first[i]:
+                    row_best[i], row_second[i], row_first[i] = j, row_first[i], d
+                elif d < row_second[i]:
+                    row_second[i] = d
+                if d < col_first[j]:
+                    col_best[j], col_second[j], col_first[j] = i, col_first[j], d
+                elif d < col_second[j]:
+                    col_second[j] = d
         for j in range(n_slots):
+            new_moving[j] = False
             if np.isnan(points[t, j, 0]):
                 continue
-            source, best, second = _two_smallest(d[:, j])
+            source = col_best[j]
             if source >= 0 and row_best[source] == j:
-                best = np.sqrt(best)
+                best = np.sqrt(col_first[j])
                 clear = ((2 * best if moving[source] else best) + margin) ** 2
                 limit = gate if moving[source] else guess_gate
-                if best < limit and second > clear and row_second[source] > clear:
+                if best < limit and col_second[j] > clear and row_second[source] > clear:
                     fragment[t, j] = fragment[t - 1, source]
                     new_moving[j] = True
                     source_of[j] = source
@@ -92,44 +86,65 @@ def _link(points, guess, gate, guess_gate, margin):  # pragma: no cover - compil
         for j in range(n_slots):
             if np.isnan(points[t, j, 0]):
                 predicted[j] = np.nan
-                continue
-            if new_moving[j]:
+            elif new_moving[j]:
                 predicted[j] = 2 * points[t, j] - points[t - 1, source_of[j]]
-            else:
-                predicted[j] = points[t, j] + guess[t, j]
-        moving = new_moving
+            elif t + 1 < n_frames:
+                predicted[j] = points[t, j] + _estimate_motion(points[t, j], estimates[t], estimates[t + 1])
+        moving[:] = new_moving
+        rows[:] = order[t]  # nearly the order of the next frame's predictions
     return fragment
 
 
 @njit(cache=True)
-def _two_smallest(values):  # pragma: no cover - compiled
-    """Index of the smallest value, the smallest and the second smallest."""
-    index, best, second = -1, np.inf, np.inf
-    for k in range(len(values)):
-        if values[k] < best:
-            index, best, second = k, values[k], best
-        elif values[k] < second:
-            second = values[k]
-    return index, best, second
-
-
-def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarray, reach: float) -> np.ndarray:
-    """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame.
-
-    `d` is the distance to the marker's estimate; a frame where the estimate is NaN (nothing
-    known) costs 1.
-    """
-    return _fragment_costs(points, fragment, estimates, reach, int(fragment.max()) + 1)
+def _estimate_motion(point, now, after):  # pragma: no cover - compiled
+    """The displacement to the next frame of the estimate nearest to `point`."""
+    nearest, best = 0, np.inf
+    for m in range(len(now)):
+        d = (point[0] - now[m, 0]) ** 2 + (point[1] - now[m, 1]) ** 2 + (point[2] - now[m, 2]) ** 2
+        if d < best:
+            nearest, best = m, d
+    return after[nearest] - now[nearest]
 
 
 @njit(cache=True)
-def _fragment_costs(points, fragment, estimates, reach, n_fragments):  # pragma: no cover - compiled
+def _sort(values, order):  # pragma: no cover - compiled
+    """Insertion-sort `order` in place by `values[order]`, NaN last (fast on nearly sorted orders)."""
+    for k in range(1, len(order)):
+        item = order[k]
+        value = values[item]
+        m = k - 1
+        while m >= 0 and (np.isnan(values[order[m]]) and not np.isnan(value) or values[order[m]] > value):
+            order[m + 1] = order[m]
+            m -= 1
+        order[m + 1] = item
+
+
+@njit(cache=True, inline="always")
+def _squared(a, b):  # pragma: no cover - compiled
+    return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2
+
+
+def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarray, reach: float,
+                   among: np.ndarray | None = None) -> np.ndarray:
+    """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame.
+
+    `d` is the distance to the marker's estimate; a frame where the estimate is NaN (nothing
+    known) costs 1. With `among` (a mask of fragments), the others are skipped (cost 0).
+    """
+    n_fragments = int(fragment.max()) + 1
+    among = np.ones(n_fragments, dtype=bool) if among is None else among
+    return _fragment_costs(points, fragment, estimates, reach, among)
+
+
+@njit(cache=True)
+def _fragment_costs(points, fragment, estimates, reach, among):  # pragma: no cover - compiled
+    n_fragments = len(among)
     total = np.zeros((n_fragments, estimates.shape[1]))
     length = np.zeros(n_fragments)
     for t in range(points.shape[0]):
         for j in range(points.shape[1]):
             f = fragment[t, j]
-            if f < 0:
+            if f < 0 or not among[f]:
                 continue
             length[f] += 1
             for m in range(estimates.shape[1]):
@@ -269,17 +284,27 @@ def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, s
     sample = estimates[:: max(1, len(points) // 200)]
     spread = np.median(np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
-        blocks = _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
-        relative = tracks[:, a] - tracks[:, b]  # NaN where either is missing
-        expected = estimates[:, a] - estimates[:, b]
-        direct = np.concatenate([[0.0], np.cumsum(np.nan_to_num(((relative - expected) ** 2).sum(axis=1)))])
-        swapped = np.concatenate([[0.0], np.cumsum(np.nan_to_num(((relative + expected) ** 2).sum(axis=1)))])
-        for block in blocks:
+        for block in _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
             start, stop = span[block, 0].min(), span[block, 1].max() + 1
-            if swapped[stop] - swapped[start] < clear * (direct[stop] - direct[start]):
+            direct, swapped = _pair_costs(tracks, estimates, a, b, start, stop)
+            if swapped < clear * direct:
                 labels[block] = np.where(labels[block] == a, b, a)
                 tracks[start:stop, [a, b]] = tracks[start:stop, [b, a]]
     return labels
+
+
+@njit(cache=True)
+def _pair_costs(tracks, estimates, a, b, start, stop):  # pragma: no cover - compiled
+    """Squared misfit of markers a and b's relative position to their estimates', as labelled and swapped."""
+    direct, swapped = 0.0, 0.0
+    for t in range(start, stop):
+        for k in range(3):
+            relative = tracks[t, a, k] - tracks[t, b, k]  # NaN where either is missing
+            expected = estimates[t, a, k] - estimates[t, b, k]
+            if not np.isnan(relative):
+                direct += (relative - expected) ** 2
+                swapped += (relative + expected) ** 2
+    return direct, swapped
 
 
 def _overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:

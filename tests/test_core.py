@@ -85,8 +85,7 @@ def test_rectification_keeps_every_marker_in_one_fragment(model, running):
     trial = running("subject08", 5)  # 5 m/s: feet move over 50 mm per frame
     capture, truth = simulate_capture(trial, model.markers_, heading=None, seed=3)
     estimates, _ = model.estimate(capture.points, 1)
-    guess = tracking.motion_guess(capture.points, estimates)
-    fragment = tracking.link(capture.points, guess, 35.0, 70.0, 4.0)
+    fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
     assert fragment.max() + 1 == len(model.markers_)
     for f in range(fragment.max() + 1):
         frames, slots = np.nonzero(fragment == f)
@@ -194,7 +193,7 @@ def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
     trial = running("subject04", 4)
     capture, truth = simulate_capture(trial, model.markers_, seed=10)
     estimates, _ = model.estimate(capture.points, 1)
-    fragment = tracking.link(capture.points, tracking.motion_guess(capture.points, estimates), 35.0, 70.0, 4.0)
+    fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
     span = tracking.spans(fragment)
     true_labels = np.array([
         int(np.flatnonzero((np.abs(truth[span[f, 0]] - capture.points[span[f, 0], fragment[span[f, 0]] == f][0])
