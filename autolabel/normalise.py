@@ -3,13 +3,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from autolabel.trial import TrialError
+
 
 def detect_vertical(points: np.ndarray) -> int:
     """Index of the vertical axis: the one along which the point cloud is tallest in a frame."""
     points = points[:: max(1, len(points) // 1000)]
-    centred = points - np.nanmean(points, axis=1, keepdims=True)
-    with np.errstate(invalid="ignore"):
-        spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)
+    points = points[(~np.isnan(points[..., 0])).sum(axis=1) >= 2]  # frames with a spread
+    if not len(points):
+        raise TrialError("no frame holds two points: the vertical axis cannot be found")
+    centred = points - centroids(points)[:, None]
+    spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)
     return int(np.nanargmax(spread))
 
 

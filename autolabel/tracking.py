@@ -5,6 +5,8 @@ import numpy as np
 from numba import njit
 from scipy.optimize import linear_sum_assignment
 
+from autolabel.normalise import centroids
+
 UNREACHABLE = 1e9
 
 
@@ -21,9 +23,9 @@ def link(points: np.ndarray, estimates: np.ndarray, gate: float, guess_gate: flo
     Distances are in mm.
     """
     sample = points[:: max(1, len(points) // 100)]
-    axis = int(np.nanargmax(np.nanstd(sample - np.nanmean(sample, axis=1, keepdims=True), axis=(0, 1))))
+    axis = int(np.nanargmax(np.nanstd((sample - centroids(sample)[:, None]).reshape(-1, 3), axis=0)))
     order = np.argsort(points[..., axis], axis=1)  # NaN last
-    return _link(points, estimates, gate, guess_gate, margin, axis, order)
+    return _join_backwards(points, _link(points, estimates, gate, guess_gate, margin, axis, order), gate, margin)
 
 
 @njit(cache=True)
@@ -96,6 +98,81 @@ def _link(points, estimates, gate, guess_gate, margin, axis, order):  # pragma: 
 
 
 @njit(cache=True)
+def _join_backwards(points, fragment, gate, margin):  # pragma: no cover - compiled
+    """Fragment ids after joining each fragment to the one that ends just before it begins,
+    where its own motion, run backwards, leads to that one's last point: the link's rule in
+    reverse (nearest, within `gate`, and clear of other points and other fragments)."""
+    n_frames, n_slots = fragment.shape
+    n = fragment.max() + 1
+    first_t, first_j = np.full(n, n_frames), np.full(n, -1)
+    second_j, last_t = np.full(n, -1), np.full(n, -1)
+    for t in range(n_frames):
+        for j in range(n_slots):
+            f = fragment[t, j]
+            if f < 0:
+                continue
+            if first_t[f] == n_frames:
+                first_t[f], first_j[f] = t, j
+            elif last_t[f] == first_t[f]:
+                second_j[f] = j
+            last_t[f] = t
+    root = np.arange(n)
+    starts = np.argsort(first_t)
+    hi = n - 1
+    for t in range(n_frames - 1, 0, -1):
+        while hi >= 0 and first_t[starts[hi]] > t:
+            hi -= 1
+        lo = hi
+        while lo > 0 and first_t[starts[lo - 1]] == t:
+            lo -= 1
+        if hi < 0 or first_t[starts[hi]] != t:
+            continue
+        back = np.full((hi - lo + 1, 3), np.nan)  # where each fragment starting at t was at t - 1
+        for k in range(lo, hi + 1):
+            a = starts[k]
+            if second_j[a] >= 0:
+                back[k - lo] = 2 * points[t, first_j[a]] - points[t + 1, second_j[a]]
+        for k in range(lo, hi + 1):
+            if np.isnan(back[k - lo, 0]):
+                continue
+            best, second, chosen = np.inf, np.inf, -1
+            for j in range(n_slots):
+                if not np.isnan(points[t - 1, j, 0]):
+                    d = _squared(back[k - lo], points[t - 1, j])
+                    if d < best:
+                        best, second, chosen = d, best, j
+                    elif d < second:
+                        second = d
+            if chosen < 0 or best >= gate**2:
+                continue
+            b = fragment[t - 1, chosen]
+            clear = (2 * np.sqrt(best) + margin) ** 2
+            if last_t[b] != t - 1 or second <= clear:
+                continue
+            for other in range(hi - lo + 1):
+                if other != k - lo and not np.isnan(back[other, 0]) and _squared(back[other], points[t - 1, chosen]) <= clear:
+                    b = -1
+            if b >= 0:
+                root[starts[k]] = b
+                if first_t[b] == t - 1:
+                    second_j[b] = first_j[starts[k]]
+    out = np.full((n_frames, n_slots), -1, dtype=np.int64)
+    renumbered = np.full(n, -1)
+    next_id = 0
+    for t in range(n_frames):
+        for j in range(n_slots):
+            f = fragment[t, j]
+            if f >= 0:
+                while root[f] != f:
+                    f = root[f]
+                if renumbered[f] < 0:
+                    renumbered[f] = next_id
+                    next_id += 1
+                out[t, j] = renumbered[f]
+    return out
+
+
+@njit(cache=True)
 def _estimate_motion(point, now, after):  # pragma: no cover - compiled
     """The displacement to the next frame of the estimate nearest to `point`."""
     nearest, best = 0, np.inf
@@ -138,22 +215,30 @@ def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarr
 
 @njit(cache=True)
 def _fragment_costs(points, fragment, estimates, reach, among):  # pragma: no cover - compiled
-    n_fragments = len(among)
-    total = np.zeros((n_fragments, estimates.shape[1]))
+    n_fragments, n_markers = len(among), estimates.shape[1]
+    total = np.zeros((n_fragments, n_markers))  # less than 1 per frame: what the frame saves
     length = np.zeros(n_fragments)
+    known = np.empty(n_markers, dtype=np.int64)
+    scale = 1.0 / reach**2
     for t in range(points.shape[0]):
+        n_known = 0
+        for m in range(n_markers):
+            if not np.isnan(estimates[t, m, 0]):
+                known[n_known] = m
+                n_known += 1
         for j in range(points.shape[1]):
             f = fragment[t, j]
             if f < 0 or not among[f]:
                 continue
             length[f] += 1
-            for m in range(estimates.shape[1]):
-                if np.isnan(estimates[t, m, 0]):
-                    total[f, m] += 1.0
-                else:
-                    total[f, m] += min(_squared(points[t, j], estimates[t, m]) / reach**2, 1.0)
+            x, y, z = points[t, j, 0], points[t, j, 1], points[t, j, 2]
+            for k in range(n_known):
+                m = known[k]
+                d = (x - estimates[t, m, 0]) ** 2 + (y - estimates[t, m, 1]) ** 2 + (z - estimates[t, m, 2]) ** 2
+                total[f, m] += max(1.0 - d * scale, 0.0)
     for f in range(n_fragments):
-        total[f] /= max(length[f], 1.0)
+        for m in range(n_markers):
+            total[f, m] = 1.0 - total[f, m] / max(length[f], 1.0) if length[f] > 0 else 0.0
     return total
 
 
@@ -168,7 +253,8 @@ def _trajectories(points, fragment, labels, n_markers):  # pragma: no cover - co
     for t in range(points.shape[0]):
         for j in range(points.shape[1]):
             if fragment[t, j] >= 0 and labels[fragment[t, j]] >= 0:
-                out[t, labels[fragment[t, j]]] = points[t, j]
+                m = labels[fragment[t, j]]
+                out[t, m, 0], out[t, m, 1], out[t, m, 2] = points[t, j, 0], points[t, j, 1], points[t, j, 2]
     return out
 
 
