@@ -156,9 +156,11 @@ def _evaluate(args: argparse.Namespace) -> int:
 def format_table(results: list[dict]) -> str:
     """Scores as an aligned text table, one row per trial."""
     width = max(len(r["trial"]) for r in results)
-    lines = [f"{'trial':<{width}}  {'samples':>8}  {'correct':>8}  {'wrong':>7}  {'missing':>7}"]
+    lines = [f"{'trial':<{width}}  {'samples':>8}  {'correct':>8}  {'wrong':>7}  {'missing':>7}  {'ends':>7}"]
     for r in results:
-        lines.append(f"{r['trial']:<{width}}  {r['samples']:>8}  {r['correct']:>8.3%}  {r['wrong']:>7.3%}  {r['missing']:>7.3%}")
+        lines.append(f"{r['trial']:<{width}}  {r['samples']:>8}  {r['correct']:>8.3%}  {r['wrong']:>7.3%}  "
+                     f"{r['missing']:>7.3%}  {r['ends']:>7.1%}")
+    lines.append("ends: markers labelled correctly in the first and the last frame in which they are seen")
     return "\n".join(lines)
 
 

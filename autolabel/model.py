@@ -308,20 +308,20 @@ class Labeller:
         labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
         step(0.6, "checking fragments")
         sure = (labels >= 0) & np.isin(np.arange(len(span)), np.concatenate(alive))
+        known = tracking.trajectories(points, fragment, labels, n_markers)
+        # Fragments labelled at a seed frame are sure, but a close call among them is checked
+        # against where the other markers' rigid donors carry each label.
         doubt = sure & (confidence < self.recheck_confidence)
-        checked = ~sure | doubt
-        if checked.any():
-            # Fragments labelled at a seed frame are sure, unless their label was a close call:
-            # those are checked against where the other markers' rigid donors carry the label.
+        labels, confidence = _recheck(points, fragment, labels, confidence, span, known, doubt,
+                                      self.near_reach, self.reject_cost)
+        if (~sure).any():
             # The rest (markers seen again after a gap, ghosts, markers seen briefly) are
             # decided against where the sure markers' rigid neighbours carry each missing
             # marker; without such support they stay unlabelled, since a wrong label costs
             # more than a missing one.
-            known = tracking.trajectories(points, fragment, labels, n_markers)
-            near = fill.rigid_predictions(known, (checked[fragment] & (fragment >= 0)).any(axis=1))
-            costs = tracking.fragment_costs(points, fragment, near, self.near_reach, checked)
-            labels, confidence = _recheck(points, fragment, labels, confidence, span, known, costs, doubt,
-                                          self.near_reach, self.reject_cost)
+            unsure = ~sure[fragment] & (fragment >= 0)
+            near = fill.rigid_predictions(known, unsure.any(axis=1))
+            costs = tracking.fragment_costs(points, fragment, near, self.near_reach, ~sure)
             labels, again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost, ~sure, labels)
             confidence = np.where(sure, confidence, again)
         labels = np.where(confidence >= self.min_confidence, labels, -1)
@@ -408,44 +408,35 @@ class Labeller:
         return model
 
 
-def _recheck(points, fragment, labels, confidence, span, known, costs, doubtful, reach, threshold):
+def _recheck(points, fragment, labels, confidence, span, known, doubtful, reach, threshold):
     """Labels and confidences of the `doubtful` fragments, checked against the other markers' rigid donors.
 
-    The fragment's own label is carried over its span by the label's donors with the
-    fragment left out of `known` (the labelled trajectories); any other label free over the
-    span costs what `costs` (from the donors' predictions of missing markers) says. The
-    cheapest label within `threshold` wins; with no rigid support the label stays.
+    With the fragment left out of `known` (the labelled trajectories), the donors of its own
+    label and of every label free over its span carry each across the fragment's frames;
+    the label carried closest wins, if it costs at most `threshold`. With no rigid support
+    the label stays. `known` is updated.
     """
     labels, confidence = labels.copy(), confidence.copy()
     ranking = fill.rigid_donors(known)
     for f in np.flatnonzero(doubtful):
         own, start, stop = labels[f], span[f, 0], span[f, 1] + 1
         frames, slots = np.nonzero(fragment[start:stop] == f)
-        frames += start
-        others = (labels == own) & (np.arange(len(span)) != f)
-        gap = (max(span[others & (span[:, 1] < start), 1].max(initial=-1) + 1, 0),
-               span[others & (span[:, 0] >= stop), 0].min(initial=len(known)))
-        # the check needs a few frames of the fragment only, between the gap's two ends
-        pick = np.linspace(0, len(frames) - 1, min(len(frames), 20)).astype(int)
-        frames, slots = frames[pick], slots[pick]
-        ends = [gap[0] - 1] if gap[0] > 0 else []
-        window = known[np.concatenate([ends, frames, [gap[1]] if gap[1] < len(known) else []]).astype(int)]
-        window[len(ends) : len(ends) + len(frames), own] = np.nan
-        carried = fill.carried(window, own, ranking, len(ends), len(ends) + len(frames))
-        row = costs[f].copy()
-        overlapping = (span[:, 0] < stop) & (span[:, 1] >= start) & (labels >= 0)
-        overlapping[f] = False
-        row[labels[overlapping]] = np.inf
-        if carried is None:
-            row[own] = np.inf
-        else:
-            d = np.linalg.norm(points[frames, slots] - carried, axis=-1)
-            row[own] = np.mean(np.minimum(d / reach, 1.0) ** 2)
+        pick = np.linspace(0, len(frames) - 1, min(len(frames), 20)).astype(int)  # a few frames suffice
+        frames, slots = frames[pick] + start, slots[pick]
+        taken = labels[(span[:, 0] < stop) & (span[:, 1] >= start) & (labels >= 0)]
+        row = np.full(known.shape[1], np.inf)
+        for m in np.flatnonzero(~np.isin(np.arange(len(row)), taken[taken != own])):
+            present = np.flatnonzero(~np.isnan(known[:, m, 0]))
+            ends = [present[present < start][-1:], present[present >= stop][:1]]
+            window = known[np.concatenate([ends[0], frames, ends[1]])]
+            window[len(ends[0]) : len(ends[0]) + len(frames), own] = np.nan  # the fragment left out
+            carried = fill.carried(window, m, ranking, len(ends[0]), len(ends[0]) + len(frames))
+            if carried is not None:
+                row[m] = np.mean(np.minimum(np.linalg.norm(points[frames, slots] - carried, axis=-1) / reach, 1) ** 2)
         best = int(np.argmin(row))
         if best != own and row[best] <= threshold:
-            runner_up = min(threshold, np.delete(row, best).min())
             labels[f] = best
-            confidence[f] = float(np.clip(1 - row[best] / max(runner_up, 1e-9), 0, 1))
+            confidence[f] = float(np.clip(1 - row[best] / max(min(threshold, np.delete(row, best).min()), 1e-9), 0, 1))
             whole = fragment == f
             known[whole.any(axis=1), own] = np.nan
             known[whole.any(axis=1), best] = points[whole]

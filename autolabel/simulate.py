@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from autolabel.fill import carried, fill_gaps, rigid_donors, spline_fill, spline_frames
+from autolabel.fill import carried, fill_gaps, regressed, rigid_donors, spline_fill, spline_frames
 from autolabel.normalise import centroids, detect_vertical, rotation
 from autolabel.trial import Trial
 
@@ -86,7 +86,8 @@ def score(labelled: Trial, truth: np.ndarray, markers: list[str]) -> dict:
 
     A measured marker sample is correct when its label carries exactly its measured position;
     wrong when the label carries another point (or a point where the marker was not measured);
-    missing when the label carries nothing measured.
+    missing when the label carries nothing measured. `ends` is the share of markers labelled
+    correctly in the first and the last frame in which they are seen.
     """
     points = labelled.marker_points(markers)
     filled = labelled.filled[:, [labelled.labels.index(m) for m in markers]] if labelled.filled is not None else False
@@ -96,11 +97,15 @@ def score(labelled: Trial, truth: np.ndarray, markers: list[str]) -> dict:
     correct = measured & visible & same
     wrong = measured & ~correct
     total = max(int(visible.sum()), 1)
+    seen = np.flatnonzero(visible.any(axis=0))
+    first, last = visible.argmax(axis=0)[seen], len(visible) - 1 - visible[::-1].argmax(axis=0)[seen]
     return {
         "samples": int(visible.sum()),
         "correct": float(correct.sum() / total),
         "wrong": float(wrong.sum() / total),
         "missing": float((visible & ~correct & ~wrong).sum() / total),
+        "markers": len(seen),
+        "ends": float((correct[first, seen] & correct[last, seen]).mean()) if len(seen) else 1.0,
     }
 
 
@@ -120,17 +125,18 @@ def evaluate(model, trials: list[Trial], *, seed: int = 0, **capture_options) ->
 
 
 def overall(results: list[dict]) -> dict:
-    """Sample-weighted totals of per-trial scores."""
-    samples = sum(r["samples"] for r in results)
+    """Totals of per-trial scores, weighted by samples (`ends` by markers)."""
+    samples, markers = sum(r["samples"] for r in results), sum(r["markers"] for r in results)
     total = {key: sum(r[key] * r["samples"] for r in results) / max(samples, 1) for key in ("correct", "wrong", "missing")}
-    return {"trial": "overall", "samples": samples, **total}
+    ends = sum(r["ends"] * r["markers"] for r in results) / max(markers, 1)
+    return {"trial": "overall", "samples": samples, **total, "markers": markers, "ends": ends}
 
 
 def score_gap_fill(trials: list[Trial], lengths: list[float], *, per_marker: int = 2, seed: int = 0) -> list[dict]:
     """Hide stretches of real trajectories, fill them, and score against the truth.
 
     For every gap length (s), each marker of each trial loses `per_marker` random stretches,
-    one at a time. Each is filled by every method (`rigid`, `spline`) and by the choice that
+    one at a time. Each is filled by every method (`regression`, `rigid`, `spline`) and by the choice that
     labelling makes (`chosen`). Returns rows of length, method, gaps, RMSE and p95 error (mm).
     """
     rng = np.random.default_rng(seed)
@@ -149,6 +155,7 @@ def score_gap_fill(trials: list[Trial], lengths: list[float], *, per_marker: int
                     hidden = points.copy()
                     hidden[start:stop, m] = np.nan
                     results = {
+                        "regression": regressed(hidden, m, ranking, start, stop),
                         "rigid": carried(hidden, m, ranking, start, stop),
                         "spline": spline_fill(hidden[:, m], start, stop),
                         "chosen": fill_gaps(hidden, frames, spline_frames(trial.rate))[0][start:stop, m],

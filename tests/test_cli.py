@@ -54,9 +54,9 @@ def test_evaluate_prints_a_table_per_trial_and_overall(data):
     assert result.returncode == 0, result.stderr
     labelling, gap_filling = result.stdout.strip().split("\n\n")
     lines = labelling.splitlines()
-    assert lines[0].split() == ["trial", "samples", "correct", "wrong", "missing"]
-    assert "Run_3.trc" in lines[1] and lines[-1].startswith("overall")
-    assert 0 <= float(lines[-1].split()[2].rstrip("%")) <= 100
+    assert lines[0].split() == ["trial", "samples", "correct", "wrong", "missing", "ends"]
+    assert "Run_3.trc" in lines[1] and lines[-2].startswith("overall")
+    assert 0 <= float(lines[-2].split()[2].rstrip("%")) <= 100
     rows = [line.split() for line in gap_filling.splitlines()[1:]]
     assert {(r[0], r[1]) for r in rows} >= {("0.30", "rigid"), ("0.30", "spline"), ("0.30", "chosen")}
     assert all(float(r[3]) > 0 for r in rows)

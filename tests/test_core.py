@@ -1,6 +1,7 @@
 """The labelling core on real trials: normalisation, sectioning, rectification, filling, labelling."""
 from __future__ import annotations
 
+import dataclasses
 import io
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 
 from autolabel import Labeller, ModelFileError, TrialError, read_trial, tracking
 from autolabel.fill import fill_gaps, rigid_donors, rigid_fill, spline_fill
+from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
 from autolabel.simulate import score, simulate_capture
 
@@ -91,6 +93,18 @@ def test_rectification_keeps_every_marker_in_one_fragment(model, running):
         frames, slots = np.nonzero(fragment == f)
         owner = np.flatnonzero((np.abs(truth[frames[0]] - capture.points[frames[0], slots[0]]) < 1e-9).all(axis=1))
         assert np.array_equal(capture.points[frames, slots], truth[frames, owner[0]])
+
+
+def test_markers_entering_one_by_one_are_linked_back_to_their_first_frame(model, running):
+    trial = running("subject08", 2)
+    capture, truth = simulate_capture(trial, model.markers_, enter_leave=0.5, heading=None, seed=8)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
+    # with a handful of points the estimates are far off, yet each marker is one fragment
+    assert fragment.max() + 1 == len(model.markers_)
+    labelled, _ = model.label(capture)
+    result = score(labelled, truth, model.markers_)
+    assert result["ends"] == 1.0 and result["wrong"] == 0.0, result
 
 
 def test_labels_shuffled_capture_of_an_unseen_subject(model, running):
@@ -195,13 +209,38 @@ def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
     estimates, _ = model.estimate(capture.points, 1)
     fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
     span = tracking.spans(fragment)
-    true_labels = np.array([
-        int(np.flatnonzero((np.abs(truth[span[f, 0]] - capture.points[span[f, 0], fragment[span[f, 0]] == f][0])
-                            < 1e-9).all(axis=1))[0])
-        for f in range(len(span))
-    ])
+    true_labels = _true_labels(capture.points, truth, fragment, span)
     a, b = model.markers_.index("RTB2"), model.markers_.index("RTB3")
     swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
     repaired = tracking.repair_swaps(capture.points, fragment, swapped, span, estimates)
     assert np.array_equal(repaired, true_labels)
     assert np.array_equal(tracking.repair_swaps(capture.points, fragment, true_labels, span, estimates), true_labels)
+
+
+def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
+    """A marker seen again after a gap, taken at first for a neighbour that is hidden then."""
+    trial = running("subject04", 3)
+    a, b = model.markers_.index("LTB1"), model.markers_.index("LTB2")
+    points = trial.marker_points(model.markers_).copy()
+    points[100:110, a] = np.nan
+    points[110:, b] = np.nan
+    hidden = dataclasses.replace(trial, labels=model.markers_, points=points)
+    capture, truth = simulate_capture(hidden, model.markers_, seed=11)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
+    span = tracking.spans(fragment)
+    true_labels = _true_labels(capture.points, truth, fragment, span)
+    again = (true_labels == a) & (span[:, 0] >= 110)
+    wrong = np.where(again, b, true_labels)
+    known = tracking.trajectories(capture.points, fragment, wrong, len(model.markers_))
+    labels, confidence = _recheck(capture.points, fragment, wrong, np.zeros(len(span)), span, known, again, 45.0, 0.8)
+    assert again.sum() == 1 and np.array_equal(labels, true_labels) and confidence[again][0] > 0
+
+
+def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, span: np.ndarray) -> np.ndarray:
+    """The marker each fragment truly follows (by its first point)."""
+    return np.array([
+        int(np.flatnonzero((np.abs(truth[span[f, 0]] - points[span[f, 0], fragment[span[f, 0]] == f][0]) < 1e-9)
+                           .all(axis=1))[0])
+        for f in range(len(span))
+    ])
