@@ -7,11 +7,14 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 
-SPLINE_SECONDS = 0.1  # gaps up to this long are bridged best by the spline (see score_gap_fill)
+SPLINE_SECONDS = 0.05  # gaps up to this long are bridged best by the spline (see score_gap_fill)
+DONORS = 8  # donors the regression learns from
+RIDGE = 1e-4  # the regression's ridge, relative to the mean variance of its inputs
+WINDOW = 300  # frames on each side of a gap that the regression learns from
 
 
 def spline_frames(rate: float) -> int:
-    """The longest gap (frames) that the spline bridges better than the rigid donors at `rate`."""
+    """The longest gap (frames) that the spline bridges better than the donors at `rate`."""
     return int(round(SPLINE_SECONDS * rate))
 
 
@@ -43,9 +46,11 @@ def spline_fill(track: np.ndarray, start: int, stop: int, context: int = 10) -> 
 def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[np.ndarray, np.ndarray, dict]:
     """Fill every marker's gaps of at most `max_frames` in `[F, M, 3]`, choosing the method per gap.
 
-    A gap of at most `spline_frames` is bridged by a cubic spline; a longer one is carried by
-    the marker's rigid donors where three are seen throughout it, else bridged by the spline. Returns the filled points, the filled mask `[F, M]` and, per
-    marker index, the gaps filled `(start, stop, method)` and the gaps left `(start, stop)`.
+    A gap of at most `spline_frames` is bridged by a cubic spline (`spline`); a longer one is
+    predicted from the marker's donors seen throughout it (`regression`), else carried by three
+    of them (`rigid`), else bridged by the spline. Returns the filled points, the filled mask
+    `[F, M]` and, per marker index, the gaps filled `(start, stop, method)` and the gaps left
+    `(start, stop)`.
     """
     out = points.copy()
     filled = np.zeros(points.shape[:2], dtype=bool)
@@ -55,10 +60,12 @@ def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[
         done, left = [], []
         for start, stop in gaps(~np.isnan(points[:, m, 0])):
             values, method = None, None
-            if stop - start <= max_frames:
-                values, method = carried(points, m, ranking, start, stop), "rigid"
-                if values is None or stop - start <= spline_frames:
-                    values, method = spline_fill(points[:, m], start, stop), "spline"
+            if spline_frames < stop - start <= max_frames:
+                values, method = regressed(points, m, ranking, start, stop), "regression"
+                if values is None:
+                    values, method = carried(points, m, ranking, start, stop), "rigid"
+            if values is None and stop - start <= max_frames:
+                values, method = spline_fill(points[:, m], start, stop), "spline"
             if values is None:
                 left.append((int(start), int(stop)))
                 continue
@@ -90,6 +97,41 @@ def carried(points: np.ndarray, m: int, ranking: np.ndarray, start: int, stop: i
     """Marker `m` over the gap `[start, stop)` carried by three donors seen throughout, or None."""
     donors = donors_for(points, ranking[m], start, stop)
     return rigid_fill(points[:, m], points[:, donors], start, stop) if len(donors) == 3 else None
+
+
+def regressed(points: np.ndarray, m: int, ranking: np.ndarray, start: int, stop: int) -> np.ndarray | None:
+    """Marker `m` over the gap `[start, stop)` predicted from its best donors seen throughout, or None.
+
+    A ridge regression maps the positions of up to `DONORS` donors to the marker's, all relative
+    to the donors' centroid; it learns from the frames within `WINDOW` of the gap where all are
+    seen. Its errors in the frames just before and just after the gap are blended across it.
+    """
+    donors = donors_for(points, ranking[m], start, stop, DONORS)
+    if len(donors) < 3 or start < 1 or stop >= len(points):
+        return None
+    a = max(0, start - WINDOW)
+    near = points[a : stop + WINDOW, [*donors, m]]
+    centre = near[:, :-1].mean(axis=1)
+    rel = (near - centre[:, None]).reshape(len(near), -1)  # donors' coordinates, then the marker's
+    train = rel[~np.isnan(rel).any(axis=1)]
+    if len(train) < rel.shape[1]:
+        return None
+    mean = train.mean(axis=0)
+    deviation = train - mean
+    cov = deviation.T @ deviation
+    gram = cov[:-3, :-3]
+    gram[np.diag_indices_from(gram)] += RIDGE * np.trace(gram) / len(gram)
+    beta = np.linalg.solve(gram, cov[:-3, -3:])
+    span = rel[start - 1 - a : stop + 1 - a]  # the gap and the frame on each side
+    guess = (span[:, :-3] - mean[:-3]) @ beta + mean[-3:]
+    error = span[[0, -1], -3:] - guess[[0, -1]]
+    w = ramp(stop - start)
+    return guess[1:-1] + (1 - w) * error[0] + w * error[1] + centre[start - a : stop - a]
+
+
+def ramp(length: int) -> np.ndarray:
+    """Weights `[length, 1]` rising linearly across a gap, for blending its two ends."""
+    return (np.arange(length) + 1.0)[:, None] / (length + 1)
 
 
 def rigid_donors(points: np.ndarray) -> np.ndarray:
@@ -139,5 +181,5 @@ def rigid_fill(track: np.ndarray, donors: np.ndarray, start: int, stop: int) -> 
         estimates.append((track[t] - ref.mean(axis=0)) @ rot + inside.mean(axis=1))
     if len(estimates) == 1:
         return estimates[0]
-    w = (np.arange(stop - start) + 1.0)[:, None] / (stop - start + 1)
+    w = ramp(stop - start)
     return (1 - w) * estimates[0] + w * estimates[1]

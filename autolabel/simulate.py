@@ -136,8 +136,9 @@ def score_gap_fill(trials: list[Trial], lengths: list[float], *, per_marker: int
     """Hide stretches of real trajectories, fill them, and score against the truth.
 
     For every gap length (s), each marker of each trial loses `per_marker` random stretches,
-    one at a time. Each is filled by every method (`regression`, `rigid`, `spline`) and by the choice that
-    labelling makes (`chosen`). Returns rows of length, method, gaps, RMSE and p95 error (mm).
+    one at a time. Each is filled by every method (`regression`, `rigid`, `spline`) and by the
+    choice that labelling makes (`chosen`). Returns rows of length, method, gaps, RMSE and p95
+    error (mm).
     """
     rng = np.random.default_rng(seed)
     errors: dict[tuple[float, str], list[np.ndarray]] = {}

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from autolabel import Labeller, ModelFileError, TrialError, read_trial, tracking
-from autolabel.fill import fill_gaps, rigid_donors, rigid_fill, spline_fill
+from autolabel.fill import carried, fill_gaps, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
 from autolabel.simulate import score, simulate_capture
@@ -58,12 +58,30 @@ def test_gaps_are_filled_up_to_the_maximum_and_never_extrapolated(running):
     points[:5, 1] = np.nan  # before the first sample: left
     points[300:305, 2] = np.nan  # 0.05 s: bridged by the spline
     filled, mask, report = fill_gaps(points, max_frames=20, spline_frames=5)
-    assert report[0] == {"filled": [(100, 110, "rigid")], "left": [(200, 260)]}
+    assert report[0] == {"filled": [(100, 110, "regression")], "left": [(200, 260)]}
     assert report[2] == {"filled": [(300, 305, "spline")], "left": []}
     assert report[1] == {"filled": [], "left": []}
     assert np.abs(filled[100:110, 0] - truth[100:110, 0]).max() < 20.0
     assert mask[100:110, 0].all() and mask.sum() == 15
     assert np.isnan(filled[200:260, 0]).all() and np.isnan(filled[:5, 1]).all()
+
+
+def test_regression_fills_a_running_foot_far_better_than_rigid_donors_or_the_spline(running):
+    trial = running("subject08", 5)  # 5 m/s; the foot has no good rigid triple
+    m = trial.labels.index("RTOE")
+    errors = {"chosen": [], "rigid": [], "spline": []}
+    for start in range(100, 400, 50):
+        points = trial.points.copy()
+        points[start : start + 30, m] = np.nan
+        filled, _, report = fill_gaps(points, 30, spline_frames(trial.rate))
+        assert report[m]["filled"] == [(start, start + 30, "regression")]
+        fills = {"chosen": filled[start : start + 30, m],
+                 "rigid": carried(points, m, rigid_donors(points), start, start + 30),
+                 "spline": spline_fill(points[:, m], start, start + 30)}
+        for method, values in fills.items():
+            errors[method].append(np.linalg.norm(values - trial.points[start : start + 30, m], axis=-1))
+    rmse = {method: np.sqrt(np.mean(np.concatenate(e) ** 2)) for method, e in errors.items()}
+    assert rmse["chosen"] < 8.0 and rmse["chosen"] < rmse["rigid"] / 2 and rmse["chosen"] < rmse["spline"] / 10, rmse
 
 
 def test_spline_bridges_a_gap_and_refuses_to_extrapolate(running):
