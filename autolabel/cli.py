@@ -147,9 +147,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     lengths = [float(x) for x in args.gap_lengths.split(",") if x.strip()]
     if lengths:
         print()
-        print(f"{'gap s':>6}  {'method':<7}  {'gaps':>5}  {'RMSE mm':>8}  {'p95 mm':>7}")
+        print(f"{'gap s':>6}  {'method':<10}  {'gaps':>5}  {'RMSE mm':>8}  {'p95 mm':>7}")
         for row in score_gap_fill(tests, lengths, seed=args.capture_seed):
-            print(f"{row['length']:>6.2f}  {row['method']:<7}  {row['gaps']:>5}  {row['rmse']:>8.1f}  {row['p95']:>7.1f}")
+            print(f"{row['length']:>6.2f}  {row['method']:<10}  {row['gaps']:>5}  {row['rmse']:>8.1f}  {row['p95']:>7.1f}")
     return 0
 
 
