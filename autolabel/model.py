@@ -299,10 +299,16 @@ class Labeller:
         counts = valid.sum(axis=1)
         parts = tracking.sections(counts)
         seeds = [start + tracking.seed_frame(counts[start:stop], n_markers) for start, stop in parts]
-        order = sorted(range(len(seeds)), key=lambda i: -counts[seeds[i]])
-        alive = [np.unique(fragment[seeds[i]][fragment[seeds[i]] >= 0]) for i in order]
+        # The network is trusted in frames about as complete as those it was trained on; the
+        # rest (a subject entering or leaving the volume) are left to the rigid check below.
+        trusted = counts >= (1 - self.hide_fraction) * n_markers
+        if not trusted[seeds].any():
+            trusted[:] = True
+        order = sorted((seed for seed in seeds if trusted[seed]), key=lambda seed: -counts[seed])
+        alive = [np.unique(fragment[seed][fragment[seed] >= 0]) for seed in order]
         # Long fragments are labelled first, from the network's estimates over their whole life.
-        long = span[:, 1] - span[:, 0] + 1 >= self.sure_length * trial.rate
+        seen = np.bincount(fragment[trusted][fragment[trusted] >= 0], minlength=len(span))
+        long = seen >= self.sure_length * trial.rate
         costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost, long)
         labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
@@ -322,8 +328,9 @@ class Labeller:
             unsure = ~sure[fragment] & (fragment >= 0)
             near = fill.rigid_predictions(known, unsure.any(axis=1))
             costs = tracking.fragment_costs(points, fragment, near, self.near_reach, ~sure)
+            decided = labels >= 0
             labels, again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost, ~sure, labels)
-            confidence = np.where(sure, confidence, again)
+            confidence = np.where(decided, confidence, again)
         labels = np.where(confidence >= self.min_confidence, labels, -1)
         step(0.8, "filling gaps")
         measured = tracking.trajectories(points, fragment, labels, n_markers)
@@ -340,7 +347,8 @@ class Labeller:
             "vertical_axis": "xyz"[vertical],
             "heading_degrees": round(float(np.degrees(heading)) % 360, 1),
             "point_counts": counts.tolist(),
-            "sections": [{"start": int(a), "stop": int(b), "seed": int(s)} for (a, b), s in zip(parts, seeds)],
+            "sections": [{"start": int(a), "stop": int(b), "seed": int(s) if trusted[s] else None}
+                         for (a, b), s in zip(parts, seeds)],
             "markers": {
                 name: {
                     "labelled": round(float((~np.isnan(measured[:, m, 0])).mean()), 6),
