@@ -1,8 +1,6 @@
 """Gap filling of labelled trajectories."""
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 from scipy.interpolate import CubicSpline
 
@@ -142,19 +140,21 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     """
     sample = points[:: max(1, len(points) // 400)]
     d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
-    with warnings.catch_warnings():  # pairs never seen together: NaN, ranked last below
-        warnings.simplefilter("ignore", RuntimeWarning)
-        score = np.nanstd(d, axis=0) + 0.02 * np.nanmean(d, axis=0)
-    score[np.isnan(score)] = np.inf
+    seen = ~np.isnan(d)
+    together = seen.sum(axis=0)
+    d = np.where(seen, d, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):  # pairs never seen together: ranked last
+        mean = d.sum(axis=0) / together
+        score = np.sqrt(np.maximum((d**2).sum(axis=0) / together - mean**2, 0.0)) + 0.02 * mean
+    score[together == 0] = np.inf
     np.fill_diagonal(score, np.inf)
     return np.argsort(score, axis=1)[:, :-1]
 
 
 def donors_for(points: np.ndarray, ranking: np.ndarray, start: int, stop: int, count: int = 3) -> np.ndarray:
     """The `count` best-ranked donors seen throughout `[start - 1, stop]` (fewer if not enough are)."""
-    window = points[max(0, start - 1) : stop + 1, ranking]
-    seen = ~np.isnan(window[..., 0]).any(axis=0)
-    return ranking[seen][:count]
+    seen = ~np.isnan(points[max(0, start - 1) : stop + 1, :, 0]).any(axis=0)
+    return ranking[seen[ranking]][:count]
 
 
 def rigid_fill(track: np.ndarray, donors: np.ndarray, start: int, stop: int) -> np.ndarray | None:
