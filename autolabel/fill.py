@@ -41,7 +41,8 @@ def spline_fill(track: np.ndarray, start: int, stop: int, context: int = 10) -> 
     return CubicSpline(known, track[known], bc_type="natural")(np.arange(start, stop))
 
 
-def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[np.ndarray, np.ndarray, dict]:
+def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int,
+              ranking: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """Fill every marker's gaps of at most `max_frames` in `[F, M, 3]`, choosing the method per gap.
 
     A gap of at most `spline_frames` is bridged by a cubic spline (`spline`); a longer one is
@@ -52,7 +53,7 @@ def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[
     """
     out = points.copy()
     filled = np.zeros(points.shape[:2], dtype=bool)
-    ranking = rigid_donors(points)
+    ranking = rigid_donors(points) if ranking is None else ranking
     report = {}
     for m in range(points.shape[1]):
         done, left = [], []
@@ -74,13 +75,13 @@ def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int) -> tuple[
     return out, filled, report
 
 
-def rigid_predictions(points: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+def rigid_predictions(points: np.ndarray, wanted: np.ndarray, ranking: np.ndarray | None = None) -> np.ndarray:
     """Where missing markers of `[F, M, 3]` should be, carried by their rigid donors (NaN if unknown).
 
     Only gaps that touch a `wanted` frame `[F]` are worked out.
     """
     out = np.full(points.shape, np.nan)
-    ranking = rigid_donors(points)
+    ranking = rigid_donors(points) if ranking is None else ranking
     for m in range(points.shape[1]):
         for start, stop in gaps(~np.isnan(points[:, m, 0]), edges=True):
             if not wanted[start:stop].any():

@@ -283,7 +283,7 @@ class Labeller:
         points that took no label as `*0`, `*1`, ...; `filled` marks interpolated samples.
         """
         step = progress or (lambda fraction, message: None)
-        points = trial.points
+        points = np.ascontiguousarray(trial.points)  # frame by frame, as every stage reads it
         valid = ~np.isnan(points[..., 0])
         if not valid.any():
             raise TrialError(f"{trial.name}: the capture holds no valid points")
@@ -318,7 +318,8 @@ class Labeller:
         # Fragments labelled at a seed frame are sure, but a close call among them is checked
         # against where the other markers' rigid donors carry each label.
         doubt = sure & (confidence < self.recheck_confidence)
-        labels, confidence = _recheck(points, fragment, labels, confidence, span, known, doubt,
+        ranking = fill.rigid_donors(known)
+        labels, confidence = _recheck(points, fragment, labels, confidence, span, known, ranking, doubt,
                                       self.near_reach, self.reject_cost)
         if (~sure).any():
             # The rest (markers seen again after a gap, ghosts, markers seen briefly) are
@@ -326,7 +327,7 @@ class Labeller:
             # marker; without such support they stay unlabelled, since a wrong label costs
             # more than a missing one.
             unsure = ~sure[fragment] & (fragment >= 0)
-            near = fill.rigid_predictions(known, unsure.any(axis=1))
+            near = fill.rigid_predictions(known, unsure.any(axis=1), ranking)
             costs = tracking.fragment_costs(points, fragment, near, self.near_reach, ~sure)
             decided = labels >= 0
             labels, again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost, ~sure, labels)
@@ -335,7 +336,7 @@ class Labeller:
         step(0.8, "filling gaps")
         measured = tracking.trajectories(points, fragment, labels, n_markers)
         markers, filled, gap_report = fill.fill_gaps(measured, int(round(self.max_gap * trial.rate)),
-                                                     fill.spline_frames(trial.rate))
+                                                     fill.spline_frames(trial.rate), ranking)
         extra = _unlabelled(points, fragment, labels, span)
         doubtful = self._doubtful(markers, estimates, filled) | _low_confidence(fragment, labels, confidence,
                                                                                   self.review_confidence)
@@ -416,16 +417,15 @@ class Labeller:
         return model
 
 
-def _recheck(points, fragment, labels, confidence, span, known, doubtful, reach, threshold):
+def _recheck(points, fragment, labels, confidence, span, known, ranking, doubtful, reach, threshold):
     """Labels and confidences of the `doubtful` fragments, checked against the other markers' rigid donors.
 
     With the fragment left out of `known` (the labelled trajectories), the donors of its own
     label and of every label free over its span carry each across the fragment's frames;
     the label carried closest wins, if it costs at most `threshold`. With no rigid support
-    the label stays. `known` is updated.
+    the label stays. `known` is updated; `ranking` ranks each marker's donors.
     """
     labels, confidence = labels.copy(), confidence.copy()
-    ranking = fill.rigid_donors(known)
     for f in np.flatnonzero(doubtful):
         own, start, stop = labels[f], span[f, 0], span[f, 1] + 1
         frames, slots = np.nonzero(fragment[start:stop] == f)

@@ -251,7 +251,8 @@ def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     again = (true_labels == a) & (span[:, 0] >= 110)
     wrong = np.where(again, b, true_labels)
     known = tracking.trajectories(capture.points, fragment, wrong, len(model.markers_))
-    labels, confidence = _recheck(capture.points, fragment, wrong, np.zeros(len(span)), span, known, again, 45.0, 0.8)
+    labels, confidence = _recheck(capture.points, fragment, wrong, np.zeros(len(span)), span, known,
+                                  rigid_donors(known), again, 45.0, 0.8)
     assert again.sum() == 1 and np.array_equal(labels, true_labels) and confidence[again][0] > 0
 
 
