@@ -17,8 +17,10 @@ export async function capturePage(view, id) {
     get(`/captures/${id}/trajectories`), get(`/marker-sets/${session.marker_set_id}`)]);
   const stem = capture.file_name.replace(/\.[^.]*$/, "");
 
+  // A section without a seed (too few points for the network) has seed null.
+  const seeds = report.sections.map((s) => s.seed).filter((seed) => seed !== null);
   const plot = h("canvas", { id: "plot", role: "img", "aria-label":
-    `Visible points per frame, ${report.sections.length} sections; seed frames ${report.sections.map((s) => s.seed).join(", ")}` });
+    `Visible points per frame, ${report.sections.length} sections; seed frames ${seeds.join(", ")}` });
   const scene = h("canvas", { id: "scene", role: "img", "aria-label": "3-D playback of the labelled markers" });
   const timeline = h("div", { class: "timeline", id: "timeline" });
   const frame = h("input", { id: "frame", type: "range", min: 0, max: report.frames - 1, value: 0 });
@@ -54,7 +56,7 @@ export async function capturePage(view, id) {
       playback.seek(Math.floor(((event.clientX - box.left) / box.width) * report.frames));
     }
   });
-  playback.seek(report.sections[0]?.seed ?? 0);
+  playback.seek(seeds[0] ?? 0);
 }
 
 function legend() {
@@ -106,7 +108,7 @@ function drawPlot(canvas, report, current) {
   });
   g.lineWidth = ratio;
   g.strokeStyle = "#c62828";
-  for (const s of report.sections) {
+  for (const s of report.sections.filter((section) => section.seed !== null)) {
     g.beginPath();
     g.moveTo(x(s.seed), pad.top);
     g.lineTo(x(s.seed), height - pad.bottom);
