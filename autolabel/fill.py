@@ -75,13 +75,12 @@ def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int,
     return out, filled, report
 
 
-def rigid_predictions(points: np.ndarray, wanted: np.ndarray, ranking: np.ndarray | None = None) -> np.ndarray:
+def rigid_predictions(points: np.ndarray, wanted: np.ndarray, ranking: np.ndarray) -> np.ndarray:
     """Where missing markers of `[F, M, 3]` should be, carried by their rigid donors (NaN if unknown).
 
-    Only gaps that touch a `wanted` frame `[F]` are worked out.
+    Only gaps that touch a `wanted` frame `[F]` are worked out; `ranking` is `rigid_donors`'.
     """
     out = np.full(points.shape, np.nan)
-    ranking = rigid_donors(points) if ranking is None else ranking
     for m in range(points.shape[1]):
         for start, stop in gaps(~np.isnan(points[:, m, 0]), edges=True):
             if not wanted[start:stop].any():

@@ -307,7 +307,8 @@ class Labeller:
         order = sorted((seed for seed in seeds if trusted[seed]), key=lambda seed: -counts[seed])
         alive = [np.unique(fragment[seed][fragment[seed] >= 0]) for seed in order]
         # Long fragments are labelled first, from the network's estimates over their whole life.
-        seen = np.bincount(fragment[trusted][fragment[trusted] >= 0], minlength=len(span))
+        in_trusted = fragment[trusted]
+        seen = np.bincount(in_trusted[in_trusted >= 0], minlength=len(span))
         long = seen >= self.sure_length * trial.rate
         costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
         labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost, long)

@@ -159,7 +159,7 @@ def score_gap_fill(trials: list[Trial], lengths: list[float], *, per_marker: int
                         "regression": regressed(hidden, m, ranking, start, stop),
                         "rigid": carried(hidden, m, ranking, start, stop),
                         "spline": spline_fill(hidden[:, m], start, stop),
-                        "chosen": fill_gaps(hidden, frames, spline_frames(trial.rate))[0][start:stop, m],
+                        "chosen": fill_gaps(hidden, frames, spline_frames(trial.rate), ranking)[0][start:stop, m],
                     }
                     for method, values in results.items():
                         if values is not None and not np.isnan(values).any() and not np.isnan(truth).any():

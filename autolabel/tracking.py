@@ -20,7 +20,9 @@ def link(points: np.ndarray, estimates: np.ndarray, gate: float, guess_gate: flo
     only when no other point or prediction lies within twice the link's distance plus
     `margin` (once its distance for a guessed motion, which errs more): fragments end rather
     than swap. Such links are what an optimal assignment would choose, so none is needed.
-    Distances are in mm.
+    Then the same rule runs backwards in time, joining a fragment to one that ends just before
+    it, so that a marker first followed from the network's motion is traced back to the frame
+    in which it appeared. Distances are in mm.
     """
     sample = points[:: max(1, len(points) // 100)]
     axis = int(np.nanargmax(np.nanstd((sample - centroids(sample)[:, None]).reshape(-1, 3), axis=0)))
@@ -177,7 +179,7 @@ def _estimate_motion(point, now, after):  # pragma: no cover - compiled
     """The displacement to the next frame of the estimate nearest to `point`."""
     nearest, best = 0, np.inf
     for m in range(len(now)):
-        d = (point[0] - now[m, 0]) ** 2 + (point[1] - now[m, 1]) ** 2 + (point[2] - now[m, 2]) ** 2
+        d = _squared(point, now[m])
         if d < best:
             nearest, best = m, d
     return after[nearest] - now[nearest]
@@ -231,11 +233,9 @@ def _fragment_costs(points, fragment, estimates, reach, among):  # pragma: no co
             if f < 0 or not among[f]:
                 continue
             length[f] += 1
-            x, y, z = points[t, j, 0], points[t, j, 1], points[t, j, 2]
             for k in range(n_known):
                 m = known[k]
-                d = (x - estimates[t, m, 0]) ** 2 + (y - estimates[t, m, 1]) ** 2 + (z - estimates[t, m, 2]) ** 2
-                total[f, m] += max(1.0 - d * scale, 0.0)
+                total[f, m] += max(1.0 - _squared(points[t, j], estimates[t, m]) * scale, 0.0)
     for f in range(n_fragments):
         for m in range(n_markers):
             total[f, m] = 1.0 - total[f, m] / max(length[f], 1.0) if length[f] > 0 else 0.0
