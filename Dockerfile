@@ -12,6 +12,7 @@ COPY pyproject.toml README.md alembic.ini ./
 COPY autolabel autolabel
 COPY service service
 COPY worker worker
+COPY console console
 COPY migrations migrations
 # Editable, so that the migrations are read from /app/migrations (their versions are no package).
 RUN pip install -c constraints.txt -e .

@@ -51,7 +51,7 @@ def worker_pool(db: Database, concurrency: int, log: Path) -> Iterator[None]:
     env = {**os.environ, "AUTOLABEL_DATABASE_URL": db.url, "AUTOLABEL_POLL_SECONDS": "0.05"}
     with open(log, "ab") as output:
         process = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "worker", "--concurrency", str(concurrency)],
+            [sys.executable, "-m", "console", "worker", "--concurrency", str(concurrency)],
             env=env, stdout=output, stderr=subprocess.STDOUT,
         )
         try:

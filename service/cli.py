@@ -1,4 +1,7 @@
-"""The `autolabel` console script: the method's commands plus the service's."""
+"""The service's commands: `serve`, `db` and `keys`, registered by the console script.
+
+They import SQLAlchemy, FastAPI and uvicorn only when they run.
+"""
 from __future__ import annotations
 
 import argparse
@@ -6,33 +9,9 @@ import functools
 import sys
 from collections.abc import Callable
 
-from autolabel import cli as method_cli
 
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="autolabel", description="Label motion-capture markers.")
-    commands = parser.add_subparsers(dest="command", required=True)
-    method_cli.add_commands(commands)
-    add_service_commands(commands)
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return method_cli.run(args)
-
-
-# The service's commands import SQLAlchemy, FastAPI and the workers only when they run.
-
-
-def add_service_commands(commands: argparse._SubParsersAction) -> None:
-    """Register `run`, `serve`, `worker`, `db` and `keys` on the `autolabel` parser."""
-    run = commands.add_parser("run", help="migrate, create the first admin key, then serve the "
-                                          "API and a worker pool until Ctrl-C")
-    run.add_argument("--concurrency", "-c", type=int, default=None,
-                     help="worker processes (default: AUTOLABEL_WORKER_CONCURRENCY, 2)")
-    run.set_defaults(handler=_run)
-
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    """Register `serve`, `db` and `keys` on the `autolabel` parser."""
     serve = commands.add_parser("serve", help="serve the REST API")
     serve.add_argument("--host", default=None, help="default: AUTOLABEL_HOST (127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="default: AUTOLABEL_PORT (8000)")
@@ -49,11 +28,6 @@ def add_service_commands(commands: argparse._SubParsersAction) -> None:
     current = db_commands.add_parser("current", help="show the database's migration revision")
     current.set_defaults(handler=_db_current)
 
-    worker = commands.add_parser("worker", help="run the job worker pool")
-    worker.add_argument("--concurrency", "-c", type=int, default=None,
-                        help="worker processes (default: AUTOLABEL_WORKER_CONCURRENCY)")
-    worker.set_defaults(handler=_worker)
-
     keys = commands.add_parser("keys", help="manage API keys")
     key_commands = keys.add_subparsers(dest="keys_command", required=True)
     create = key_commands.add_parser("create", help="create a key and print it (once)")
@@ -67,7 +41,7 @@ def add_service_commands(commands: argparse._SubParsersAction) -> None:
     revoke.set_defaults(handler=_keys_revoke)
 
 
-def _one_line_errors(command: Callable[[argparse.Namespace], int | None]):
+def one_line_errors(command: Callable[[argparse.Namespace], int | None]):
     """Turn any failure of a service command into one line on stderr and exit code 1."""
 
     @functools.wraps(command)
@@ -89,7 +63,7 @@ def _settings():
     return Settings()
 
 
-@_one_line_errors
+@one_line_errors
 def _db_upgrade(args: argparse.Namespace) -> None:
     from service.db import current_revision, upgrade
 
@@ -98,7 +72,7 @@ def _db_upgrade(args: argparse.Namespace) -> None:
     print(f"database at migration {current_revision(url)}")
 
 
-@_one_line_errors
+@one_line_errors
 def _db_downgrade(args: argparse.Namespace) -> None:
     from service.db import current_revision, downgrade
 
@@ -107,7 +81,7 @@ def _db_downgrade(args: argparse.Namespace) -> None:
     print(f"database at migration {current_revision(url) or 'none'}")
 
 
-@_one_line_errors
+@one_line_errors
 def _db_current(args: argparse.Namespace) -> None:
     from service.db import current_revision, head_revision
 
@@ -115,22 +89,7 @@ def _db_current(args: argparse.Namespace) -> None:
     print(f"current: {current or 'none'}  newest: {head_revision()}")
 
 
-@_one_line_errors
-def _worker(args: argparse.Namespace) -> None:
-    from service.db import require_current
-    from service.logs import configure_logging
-    from worker.pool import run_pool
-
-    settings = _settings()
-    concurrency = args.concurrency or settings.worker_concurrency
-    if concurrency < 1:
-        raise ValueError("--concurrency must be at least 1")
-    require_current(settings.database_url)
-    configure_logging(settings.log_level)
-    run_pool(settings, concurrency)
-
-
-@_one_line_errors
+@one_line_errors
 def _serve(args: argparse.Namespace) -> None:
     import uvicorn
 
@@ -145,49 +104,6 @@ def _serve(args: argparse.Namespace) -> None:
                 log_config=None)
 
 
-@_one_line_errors
-def _run(args: argparse.Namespace) -> None:
-    """Migrate, make the first admin key if there is none, then serve and work until a signal."""
-    import signal
-    import subprocess
-    import time
-
-    from sqlalchemy import select
-
-    from service.auth.models import ApiKey
-    from service.auth.service import create_key
-    from service.db import Database, upgrade
-
-    settings = _settings()
-    upgrade(settings.database_url)
-    db = Database(settings.database_url)
-    with db.transaction() as session:
-        first = None if session.scalar(select(ApiKey.id).limit(1)) else \
-            create_key(session, "first admin key", "admin")[1]
-    db.dispose()
-    if first:
-        print(f"first admin key (shown once, keep it safe): {first}", flush=True)
-    stopping = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda signum, _: stopping.append(signum))
-    # Each child in its own process group: Ctrl-C reaches only this process, which stops them.
-    command = [sys.executable, "-m", "service.cli"]
-    concurrency = str(args.concurrency or settings.worker_concurrency)
-    children = [subprocess.Popen(argv, process_group=0)
-                for argv in ([*command, "serve"], [*command, "worker", "-c", concurrency])]
-    while not stopping and all(child.poll() is None for child in children):
-        time.sleep(0.2)
-    for child in children:
-        if child.poll() is None:
-            child.terminate()
-    serve, worker = (child.wait() for child in children)
-    if serve == -signal.SIGTERM:  # uvicorn shuts down, then re-raises the signal it caught
-        serve = 0
-    if not stopping or serve or worker:
-        what = "stopped" if stopping else "a child process exited"
-        raise RuntimeError(f"{what}: exit codes serve {serve}, worker {worker}")
-
-
 def _database():
     from service.db import Database, require_current
 
@@ -196,7 +112,7 @@ def _database():
     return Database(settings.database_url)
 
 
-@_one_line_errors
+@one_line_errors
 def _keys_create(args: argparse.Namespace) -> None:
     from service.auth.service import create_key
 
@@ -208,7 +124,7 @@ def _keys_create(args: argparse.Namespace) -> None:
           file=sys.stderr)
 
 
-@_one_line_errors
+@one_line_errors
 def _keys_list(args: argparse.Namespace) -> None:
     from sqlalchemy import select
 
@@ -220,7 +136,7 @@ def _keys_list(args: argparse.Namespace) -> None:
             print(f"{key.id:>4}  {key.prefix}…  {key.role:<8}  {revoked:<24}  {key.name}")
 
 
-@_one_line_errors
+@one_line_errors
 def _keys_revoke(args: argparse.Namespace) -> None:
     from service.auth.models import ApiKey
     from service.auth.service import revoke
@@ -231,7 +147,3 @@ def _keys_revoke(args: argparse.Namespace) -> None:
             raise LookupError(f"no API key {args.id}")
         revoke(key)
     print(f"key {args.id} revoked")
-
-
-if __name__ == "__main__":
-    sys.exit(main())

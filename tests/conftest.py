@@ -67,7 +67,7 @@ class WorkerPool:
         self.log_path = log_path
         self._log = open(log_path, "ab")
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "worker", "--concurrency", str(concurrency)],
+            [sys.executable, "-m", "console", "worker", "--concurrency", str(concurrency)],
             env=env, stdout=self._log, stderr=subprocess.STDOUT,
         )
 
@@ -134,7 +134,7 @@ class ApiServer:
         self._log = open(log_path, "ab")
         env = {**os.environ, **settings, "AUTOLABEL_DATABASE_URL": database_url}
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+            [sys.executable, "-m", "console", "serve", "--port", str(port)],
             env=env, stdout=self._log, stderr=subprocess.STDOUT,
         )
 

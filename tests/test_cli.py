@@ -13,7 +13,7 @@ from autolabel.simulate import score, simulate_capture
 
 
 def autolabel(*args, cwd=None) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-c", "import sys; from service.cli import main; sys.exit(main())", *map(str, args)]
+    command = [sys.executable, "-c", "import sys; from console import main; sys.exit(main())", *map(str, args)]
     return subprocess.run(command, capture_output=True, text=True, cwd=cwd, timeout=600)
 
 

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from autolabel import read_trial
-from service.cli import build_parser
+from console import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBJECTS = ("subject01", "subject02", "subject03")
