@@ -20,7 +20,7 @@ import c3d
 import numpy as np
 from c3d.c3d import DEC_to_IEEE_BYTES
 
-from autolabel.trial import Trial, TrialError
+from autolabel.trial import Limits, Trial, TrialError
 
 MODEL_OUTPUTS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS")
 TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
@@ -64,7 +64,8 @@ def _records(data: bytes) -> tuple[str, list[tuple[int, int, int, str, int]]]:
 
 
 def _unique_parameters(data: bytes) -> bytes:
-    """`data` with each repeated parameter of a group reduced to its last copy.
+    """The header and parameter section of `data`, each repeated parameter of a group reduced
+    to its last copy.
 
     Vicon Plug-in Gait files (`btk-pig/*.c3d`) repeat the PROCESSING parameters (Bodymass, ...)
     once per processing run, and `c3d.Reader` refuses a repeated name. An earlier copy is hidden
@@ -72,8 +73,9 @@ def _unique_parameters(data: bytes) -> bytes:
     (ezc3d reads it so too).
     """
     order, records = _records(data)
+    start = (data[0] - 1) * 512
+    out, kept = bytearray(data[: max(512, start + 512 * data[start + 2])]), None
     last = {(group, name.upper()): i for i, (_, _, group, name, _) in enumerate(records)}
-    out, kept = bytearray(data), None
     for i, (pos, field, group, name, following) in enumerate(records):
         if group > 0 and last[group, name.upper()] != i and kept is not None:
             kept_field = records[kept][1]
@@ -84,7 +86,12 @@ def _unique_parameters(data: bytes) -> bytes:
     return bytes(out)
 
 
-def _open(data: bytes) -> _Reader:
+def _open(data: bytes, name: str) -> _Reader:
+    """A reader of the header and parameters (the data block is left to `_frame_block`)."""
+    if len(data) < 512 or data[1] != 0x50:
+        raise TrialError(f"{name}: not a C3D file (no C3D header)")
+    if not (data[0] > 1 and (data[0] - 1) * 512 + 4 <= len(data)):
+        raise TrialError(f"{name}: the C3D header puts the parameters at block {data[0]}, which the file lacks")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # c3d warns about every missing optional parameter
         return _Reader(io.BytesIO(_unique_parameters(data)))
@@ -114,7 +121,7 @@ def _frame_block(reader: c3d.Reader, data: bytes, name: str) -> np.ndarray:
     width = 4 * int(reader.point_used) + int(reader.analog_used) * int(reader.analog_per_frame)
     size = 4 if is_float else 2
     start = (int(reader.header.data_block) - 1) * 512
-    raw = data[start : start + frames * width * size]
+    raw = memoryview(data)[start : start + frames * width * size]
     if frames <= 0 or len(raw) < frames * width * size:
         held = len(raw) // (width * size) if width else 0
         raise TrialError(f"{name}: the data block holds {held} of {frames} frames (file truncated?)")
@@ -126,14 +133,13 @@ def _frame_block(reader: c3d.Reader, data: bytes, name: str) -> np.ndarray:
     return words.reshape(frames, width)
 
 
-def read_c3d(name: str, data: bytes, with_outputs: bool = False) -> Trial:
+def read_c3d(name: str, data: bytes, with_outputs: bool = False, limits: Limits = Limits()) -> Trial:
     """The points of a C3D file in mm; model outputs (POINT:ANGLES, FORCES, ...) only if asked."""
-    if len(data) < 512 or data[1] != 0x50:
-        raise TrialError(f"{name}: not a C3D file (no C3D header)")
-    reader = _open(data)
+    reader = _open(data, name)
     n_points = int(reader.point_used)
     if n_points == 0:
         raise TrialError(f"{name}: holds no 3D points")
+    limits.check_size(name, int(reader.frame_count), n_points)
     labels = _strings(reader, "POINT:LABELS")
     if len(labels) < n_points:
         raise TrialError(f"{name}: POINT:LABELS names {len(labels)} of {n_points} points")
@@ -237,7 +243,7 @@ def c3d_bytes(trial: Trial) -> bytes:
     frames, n_points = trial.points.shape[:2]
     if any(len(label.encode()) > 255 for label in trial.labels):
         raise TrialError(f"{trial.name}: a label is longer than the 255 bytes C3D allows")
-    reader = _open(trial.source) if trial.source is not None else None
+    reader = _open(trial.source, trial.name) if trial.source is not None else None
     analog = np.zeros((frames, 0), np.float32)
     to_mm, scale, descriptions = 1.0, -1.0, {}
     if reader is not None:
@@ -268,6 +274,10 @@ def c3d_bytes(trial: Trial) -> bytes:
     group.set("SCALE", "Point data scaling factor", 4, "<f", np.float32(scale))
     writer.header.scale_factor = np.float32(scale)
     writer.set_start_frame(trial.first_frame)
+    blocks = writer.parameter_blocks()
+    if blocks > 255:
+        raise TrialError(f"{trial.name}: the parameters of {n_points:,} points need {blocks} blocks of "
+                         "512 bytes, more than the 255 a C3D file holds")
     out = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -8,15 +8,16 @@ import numpy as np
 
 from autolabel.c3dio import c3d_bytes, read_c3d
 from autolabel.trc import read_trc, trc_bytes
-from autolabel.trial import Trial, TrialError
+from autolabel.trial import Limits, Trial, TrialError
 
 
-def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str] | None = None) -> Trial:
+def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str] | None = None,
+               limits: Limits = Limits()) -> Trial:
     """Read a .c3d or .trc trial from the file `name`, or from `data` (then `name` only names it).
 
     Positions are in mm, NaN where invalid. Without `markers` every marker is returned (C3D model
-    outputs left out); with `markers`, exactly those labels in that order. Anything unreadable
-    raises TrialError naming the file.
+    outputs left out); with `markers`, exactly those labels in that order. Anything unreadable,
+    a capture larger than `limits` or a bad rate or coordinate raises TrialError naming the file.
     """
     path = Path(name)
     suffix = path.suffix.lower()
@@ -26,13 +27,14 @@ def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str
         if data is None:
             data = path.read_bytes()
         if suffix == ".c3d":
-            trial = read_c3d(path.name, data, with_outputs=markers is not None)
+            trial = read_c3d(path.name, data, with_outputs=markers is not None, limits=limits)
         else:
-            trial = read_trc(path.name, data)
+            trial = read_trc(path.name, data, limits)
     except TrialError:
         raise
     except Exception as error:  # c3d, struct, numpy and OS errors alike: the file is unusable
         raise TrialError(f"{path.name}: unreadable {suffix[1:].upper()} file ({type(error).__name__}: {error})") from error
+    limits.check_values(trial)
     if markers is not None:
         trial = dataclasses.replace(trial, labels=list(markers), points=trial.marker_points(markers))
     return trial

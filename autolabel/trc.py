@@ -7,7 +7,7 @@ import re
 import numpy as np
 
 from autolabel.c3dio import TO_MM
-from autolabel.trial import Trial, TrialError
+from autolabel.trial import Limits, Trial, TrialError
 
 EXTRA = re.compile(r"\*\d+")  # points assigned to no marker: `*0`, `*1`, ...
 
@@ -16,7 +16,11 @@ def _cells(line: str) -> list[str]:
     return [cell.strip() for cell in line.split("\t")]
 
 
-def read_trc(name: str, data: bytes) -> Trial:
+def _number(cell: str) -> float:
+    return float(cell) if cell.strip() else np.nan
+
+
+def read_trc(name: str, data: bytes, limits: Limits = Limits()) -> Trial:
     """Markers of a TRC file in mm; blank cells (gaps) become NaN."""
     lines = data.decode("utf-8", errors="replace").splitlines()
     if len(lines) < 5 or not lines[0].startswith("PathFileType"):
@@ -30,11 +34,15 @@ def read_trc(name: str, data: bytes) -> Trial:
     labels = _cells(lines[3])[2::3]
     while labels and not labels[-1]:
         labels.pop()
-    width = 2 + 3 * len(labels)
-    rows = [(line.split("\t") + [""] * width)[:width] for line in lines[5:] if line.strip()]
+    rows = [line for line in lines[5:] if line.strip()]
     if not labels or not rows:
         raise TrialError(f"{name}: the TRC file holds no markers or no frames")
-    table = np.array([[cell if cell.strip() else "nan" for cell in row] for row in rows], dtype=float)
+    limits.check_size(name, len(rows), len(labels))
+    width = 2 + 3 * len(labels)
+    table = np.full((len(rows), width), np.nan)
+    for i, row in enumerate(rows):
+        cells = row.split("\t", width)[:width]
+        table[i, : len(cells)] = [_number(cell) for cell in cells]
     return Trial(
         labels=labels,
         points=table[:, 2:].reshape(len(rows), len(labels), 3) * TO_MM[unit],

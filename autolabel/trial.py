@@ -10,6 +10,43 @@ class TrialError(ValueError):
     """A file that cannot be used; the message names the file and the problem."""
 
 
+@dataclass(frozen=True)
+class Limits:
+    """The largest capture a reader accepts: its declared size is checked before anything of
+    that size is allocated."""
+
+    max_frames: int = 1_000_000
+    max_points: int = 1_000
+    """Points per frame (C3D) or marker labels (TRC)."""
+    max_samples: int = 20_000_000
+    """Frames × points (about 0.5 GB of positions)."""
+    max_rate: float = 100_000.0
+    """Frames per second."""
+
+    def check_size(self, name: str, frames: int, points: int) -> None:
+        """Raise TrialError if `frames` × `points` (as the file declares them) exceed the limits."""
+        if points > self.max_points:
+            raise TrialError(f"{name}: {points:,} points per frame, more than the limit of {self.max_points:,}")
+        if frames > self.max_frames:
+            raise TrialError(f"{name}: {frames:,} frames, more than the limit of {self.max_frames:,}")
+        if frames * points > self.max_samples:
+            raise TrialError(f"{name}: {frames:,} frames of {points:,} points, more than the limit of "
+                             f"{self.max_samples:,} samples")
+
+    def check_values(self, trial: Trial) -> None:
+        """Raise TrialError for a rate that is not in (0, max_rate], an infinite coordinate, or a
+        first frame a C3D file cannot hold."""
+        if not 0 < trial.rate <= self.max_rate:  # False for NaN too
+            raise TrialError(f"{trial.name}: rate {trial.rate} Hz (expected more than 0 and at most {self.max_rate:g})")
+        if not 0 <= trial.first_frame <= 2**31 - 1 - trial.n_frames:
+            raise TrialError(f"{trial.name}: first frame {trial.first_frame} (expected 0 to 2**31 - 1 less the frames)")
+        infinite = np.argwhere(np.isinf(trial.points))
+        if len(infinite):
+            frame, point, axis = infinite[0]
+            raise TrialError(f"{trial.name}: coordinate {trial.points[frame, point, axis]} of "
+                             f"{trial.labels[point]!r} in frame {trial.first_frame + frame} is not finite")
+
+
 @dataclass
 class Trial:
     """A capture: point labels, positions in mm (NaN where invalid) and timing.
