@@ -48,7 +48,8 @@ def fresh_database(kind: str, folder: Path) -> Iterator[str]:
 @contextmanager
 def worker_pool(db: Database, concurrency: int, log: Path) -> Iterator[None]:
     """A running `autolabel worker --concurrency N` on `db`, all of its workers live."""
-    env = {**os.environ, "AUTOLABEL_DATABASE_URL": db.url, "AUTOLABEL_POLL_SECONDS": "0.05"}
+    env = {**os.environ, "AUTOLABEL_DATABASE_URL": db.url, "AUTOLABEL_POLL_SECONDS": "0.05",
+           "AUTOLABEL_WORKER_HANDLER_MODULES": '["tests.job_kinds"]'}  # the `noop` kind
     with open(log, "ab") as output:
         process = subprocess.Popen(
             [sys.executable, "-m", "console", "worker", "--concurrency", str(concurrency)],

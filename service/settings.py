@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     retry_max_seconds: float = 3600.0
     shutdown_grace_seconds: float = 30.0
     """After SIGTERM, how long the pool waits for its workers before killing them."""
+    worker_handler_modules: list[str] = []
+    """Modules each worker process imports for job kinds beyond `worker.handlers` (they register
+    theirs with `worker.handlers.handles`), as JSON: `'["tests.job_kinds"]'` in the tests."""
 
     log_level: str = "INFO"
 

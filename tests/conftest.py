@@ -27,8 +27,11 @@ FAST_QUEUE = {
     "AUTOLABEL_POLL_SECONDS": "0.05",
     "AUTOLABEL_RETRY_BASE_SECONDS": "0.1",
     "AUTOLABEL_SHUTDOWN_GRACE_SECONDS": "10",
+    "AUTOLABEL_WORKER_HANDLER_MODULES": '["tests.job_kinds"]',
 }
-"""Settings for worker processes in tests: short leases so that lost workers are noticed fast."""
+"""Settings for worker processes in tests: short leases so that lost workers are noticed fast,
+and the test job kinds (`noop`, `sleep`, `crash`, `fail` of tests/job_kinds.py) besides the
+production ones."""
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])

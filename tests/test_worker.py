@@ -1,4 +1,6 @@
-"""Real `autolabel worker` pools on SQLite and PostgreSQL: exactly once, kill -9, crashes, SIGTERM."""
+"""Real `autolabel worker` pools on SQLite and PostgreSQL: exactly once, kill -9, crashes, SIGTERM.
+
+The pools run the test job kinds of tests/job_kinds.py (see `FAST_QUEUE` in conftest.py)."""
 from __future__ import annotations
 
 import os
@@ -121,3 +123,12 @@ def test_cancel_and_graceful_shutdown(database_url, db, worker_pool, wait_for):
     with db.transaction() as session:
         assert all(w.stopped_at is not None for w in session.scalars(select(Worker)))
     assert live_workers(db) == 0
+
+
+def test_production_workers_claim_no_test_kinds(database_url, db, worker_pool, wait_for):
+    pool = worker_pool(database_url, 1, AUTOLABEL_WORKER_HANDLER_MODULES="[]")
+    test_job = add(db, "noop")
+    label_job = add(db, "label", {"capture_id": 1})  # no such capture: it fails at once
+    wait_for(lambda: get(db, label_job).state == "failed", 90, what="the label job to fail")
+    assert get(db, test_job).state == "queued", "a worker without the test kinds claimed a noop job"
+    assert pool.stop() == 0

@@ -1,4 +1,7 @@
-"""Every job kind and its handler, registered in `HANDLERS`.
+"""Every production job kind and its handler, registered in `HANDLERS`.
+
+Other modules may register more kinds with `handles`; a worker process imports those its
+settings name in `worker_handler_modules` (the tests add theirs, in `tests/job_kinds.py`).
 
 A handler takes a `JobContext`, does the work (calling `context.progress` now and then, which
 raises if the job must stop) and returns a `Save`: a function that writes its results, called in
@@ -8,8 +11,6 @@ from __future__ import annotations
 
 import functools
 import io
-import os
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from datetime import datetime
@@ -17,7 +18,7 @@ from typing import Any
 
 from sqlalchemy import select
 
-from autolabel import Labeller, TrialError, read_trial, trial_bytes
+from autolabel import Labeller, read_trial, trial_bytes
 from autolabel.simulate import evaluate, overall
 from service.blobs import service as blobs
 from service.db import Database
@@ -196,39 +197,3 @@ def _model(db: Database, sha256: str) -> Labeller:
     with db.transaction() as session:
         data = blobs.read(session, sha256)
     return Labeller.load(io.BytesIO(data))
-
-
-# Kinds for tests and benchmarks of the queue itself.
-
-
-@handles("noop")
-def noop(context: JobContext) -> None:
-    """Do nothing; with `trace` (a file path), append one line `job attempt worker` to it."""
-    if trace := context.payload.get("trace"):
-        line = f"{context.lease.job_id} {context.lease.attempt} {context.lease.owner}\n"
-        with open(trace, "a") as file:
-            file.write(line)
-
-
-@handles("sleep")
-def sleep(context: JobContext) -> Save:
-    """Sleep `seconds` in `steps` steps, reporting progress after each."""
-    seconds, steps = float(context.payload.get("seconds", 1.0)), int(context.payload.get("steps", 10))
-    for step in range(steps):
-        time.sleep(seconds / steps)
-        context.progress((step + 1) / steps, f"slept {step + 1} of {steps}")
-    return lambda session: {"slept": seconds, "worker": context.lease.owner}
-
-
-@handles("crash")
-def crash(context: JobContext) -> None:
-    """Kill the worker process abruptly, as a segfault or the OOM killer would."""
-    os._exit(70)
-
-
-@handles("fail")
-def fail(context: JobContext) -> None:
-    """Raise: a `TrialError` (bad input) when `bad_input`, else a transient error."""
-    if context.payload.get("bad_input"):
-        raise TrialError(context.payload.get("message", "bad.c3d: not a C3D file"))
-    raise RuntimeError(context.payload.get("message", "transient failure"))

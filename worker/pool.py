@@ -1,6 +1,7 @@
 """The pool behind `autolabel worker`: N long-lived worker processes, restarted if they die."""
 from __future__ import annotations
 
+import importlib
 import logging
 import multiprocessing
 import os
@@ -28,6 +29,8 @@ def process_main(settings_data: dict[str, Any], parent_pid: int, threads: int) -
     from worker.handlers import HANDLERS  # imports autolabel, once per process
     from worker.runner import Worker
 
+    for module in settings.worker_handler_modules:  # more kinds, registered as they are imported
+        importlib.import_module(module)
     torch.set_num_threads(threads)
 
     worker = Worker(settings, HANDLERS, parent_pid=parent_pid)
