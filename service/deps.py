@@ -5,10 +5,12 @@ when the handler returns (before the response is sent) and rolled back if it rai
 """
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Awaitable, Callable, Iterator
 from typing import Annotated
 
-from fastapi import Depends, Path, Query, Request
+from fastapi import Depends, Path, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -57,6 +59,22 @@ def _role(role: str):
         return key
 
     return check
+
+
+class KeyFirst(APIRoute):
+    """A route that checks the API key before it reads a request body (FastAPI reads the body
+    before it solves the dependencies), so that an upload without a valid key is refused unread."""
+
+    def get_route_handler(self) -> Callable[[Request], Awaitable[Response]]:
+        handle = super().get_route_handler()
+        if self.body_field is None:
+            return handle
+
+        async def check_key_first(request: Request) -> Response:
+            await run_in_threadpool(_current_key, request, await _bearer(request))
+            return await handle(request)
+
+        return check_key_first
 
 
 Reader = Annotated[ApiKey, Depends(_role("reader"))]

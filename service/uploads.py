@@ -50,30 +50,39 @@ def read_uploads(files: list[UploadFile]) -> list[Upload]:
 
 
 class BodyLimit:
-    """ASGI middleware: a request body over `max_bytes` gets 413, by its Content-Length or as
-    soon as that many bytes have arrived."""
+    """ASGI middleware: a request body over `max_bytes` gets the 413 problem `too-large`, by its
+    Content-Length or as soon as that many bytes have arrived."""
 
     def __init__(self, app, max_bytes: int):
         self.app, self.max_bytes = app, max_bytes
 
-    def _message(self) -> str:
-        return f"the upload exceeds the limit of {self.max_bytes:,} bytes"
+    async def _refuse(self, scope, receive, send) -> None:
+        detail = f"the upload exceeds the limit of {self.max_bytes:,} bytes"
+        await problem_response(Request(scope), 413, detail, kind="too-large")(scope, receive, send)
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
             return await self.app(scope, receive, send)
         length = dict(scope["headers"]).get(b"content-length", b"")
         if length.isdigit() and int(length) > self.max_bytes:
-            response = problem_response(Request(scope), 413, self._message(), kind="too-large")
-            return await response(scope, receive, send)
-        received = 0
+            return await self._refuse(scope, receive, send)
+        received, over, replaced = 0, False, False
 
         async def counted():
-            nonlocal received
+            nonlocal received, over
             message = await receive()
             received += len(message.get("body", b""))
             if received > self.max_bytes:
-                raise HTTPException(413, self._message())
+                over = True
+                raise HTTPException(413)  # stops the app's read; its answer is replaced below
             return message
 
-        await self.app(scope, counted, send)
+        async def answer(message):
+            nonlocal replaced
+            if over and message["type"] == "http.response.start":
+                replaced = True
+                await self._refuse(scope, receive, send)
+            elif not replaced:
+                await send(message)
+
+        await self.app(scope, counted, answer)

@@ -4,18 +4,20 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, StringConstraints, model_validator
 
 from service.schemas import Label, Name, Out, Text
 
-Link = Annotated[list[Label], Field(min_length=2, max_length=2, description="two labels")]
+MarkerLabel = Annotated[Label, StringConstraints(strip_whitespace=True)]
+"""A label without leading or trailing spaces, as the file readers give a file's labels."""
+Link = Annotated[list[MarkerLabel], Field(min_length=2, max_length=2, description="two labels")]
 
 
 class MarkerSetCreate(BaseModel):
     """A new marker set: its labels, and optionally the vertical axis and stick-figure links."""
 
     name: Name
-    labels: list[Label] = Field(min_length=3, max_length=500)
+    labels: list[MarkerLabel] = Field(min_length=3, max_length=500)
     vertical_axis: Literal["x", "y", "z"] | None = Field(
         None, description="the lab's vertical axis; detected from the data when left out")
     links: list[Link] = Field(default_factory=list, max_length=2000,

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import datetime as dt
 import io
+import re
 from pathlib import PurePath
 from typing import Annotated, Literal
+from urllib.parse import quote
 
 from fastapi import APIRouter, File, Form, Query, Request, UploadFile
 from fastapi.responses import Response, StreamingResponse
@@ -14,8 +16,8 @@ from sqlalchemy import select
 
 from autolabel import read_trial
 from service.blobs import service as blobs
-from service.deps import (CaptureDep, DbSession, Limit, MarkerSetDep, Offset, Operator, Reader,
-                          SessionDep)
+from service.deps import (CaptureDep, DbSession, KeyFirst, Limit, MarkerSetDep, Offset, Operator,
+                          Reader, SessionDep)
 from service.errors import Problem, not_found, problems
 from service.pagination import paginate
 from service.registry import service as registry
@@ -30,7 +32,8 @@ from service.sessions.service import (add_capture, capture_out, label_capture, l
                                       session_out)
 from service.uploads import read_uploads
 
-router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422))
+router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422),
+                   route_class=KeyFirst)
 
 
 @router.post("/marker-sets/{marker_set_id}/sessions", status_code=201, response_model=SessionOut,
@@ -134,7 +137,14 @@ def download_labelled(key: Reader, capture: CaptureDep, session: DbSession, requ
     name = f"{PurePath(capture.file_name).stem}.labelled.c3d"
     return StreamingResponse(blobs.stream(request.app.state.db, result.labelled_sha256),
                              media_type="application/octet-stream",
-                             headers={"Content-Disposition": f'attachment; filename="{name}"'})
+                             headers={"Content-Disposition": _attachment(name)})
+
+
+def _attachment(name: str) -> str:
+    """A Content-Disposition for a download named `name` (RFC 6266): `filename*` in UTF-8, and
+    `filename` in printable ASCII for clients that lack it."""
+    fallback = re.sub(r'[^\x20-\x7e]|["\\]', "_", name)
+    return f"attachment; filename=\"{fallback}\"; filename*=UTF-8''{quote(name, safe='')}"
 
 
 @router.get("/captures/{capture_id}/report")
@@ -158,7 +168,7 @@ def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession) -> di
 @router.get("/captures/{capture_id}/marker-count.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}, "description": "the plot"}})
 def marker_count_plot(key: Reader, capture: CaptureDep, session: DbSession):
-    """Visible points per frame, with the sections and their seed frames (the paper's Fig. 6)."""
+    """Visible points per frame, the sections, and the trusted seed frames (the paper's Fig. 6)."""
     report = _result(session, capture).report
     return Response(_plot(report, capture.file_name), media_type="image/png")
 
@@ -172,11 +182,12 @@ def _plot(report: dict, title: str) -> bytes:
     FigureCanvasAgg(figure)
     axes = figure.add_subplot()
     axes.plot(range(len(counts)), counts, color="black", linewidth=0.8, label="visible points")
-    for i, part in enumerate(report["sections"]):
-        if i % 2:
-            axes.axvspan(part["start"], part["stop"], color="0.9", linewidth=0)
-        axes.axvline(part["seed"], color="tab:red", linewidth=0.8,
-                     label="seed frame" if i == 0 else None)
+    for part in report["sections"][1::2]:
+        axes.axvspan(part["start"], part["stop"], color="0.9", linewidth=0)
+    seeds = [part["seed"] for part in report["sections"] if part["seed"] is not None]
+    if seeds:
+        axes.vlines(seeds, 0, 1, transform=axes.get_xaxis_transform(), color="tab:red",
+                    linewidth=0.8, label="seed frame")
     axes.set(xlabel="frame", ylabel="points", title=f"{title}: {len(report['sections'])} sections")
     axes.legend(loc="lower right")
     figure.tight_layout()

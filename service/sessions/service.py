@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from sqlalchemy import select
+from sqlalchemy import Row, func, select
 from sqlalchemy.orm import Session
 
 from service.blobs import service as blobs
@@ -52,25 +52,37 @@ def latest_result(session: Session, capture: Capture) -> LabellingResult | None:
 
 def capture_out(session: Session, capture: Capture) -> CaptureOut:
     """The capture as the API shows it, with its state, label job and latest result."""
-    job = session.get(Job, capture.job_id) if capture.job_id else None
-    result = latest_result(session, capture)
+    return capture_outs(session, [capture])[0]
+
+
+def capture_outs(session: Session, captures: list[Capture]) -> list[CaptureOut]:
+    """The captures as the API shows them, in two queries however many they are."""
+    job_ids = [capture.job_id for capture in captures if capture.job_id]
+    jobs = {job.id: job for job in session.scalars(select(Job).where(Job.id.in_(job_ids)))}
+    newest = (select(func.max(LabellingResult.id))
+              .where(LabellingResult.capture_id.in_([capture.id for capture in captures]))
+              .group_by(LabellingResult.capture_id))
+    results = {row.capture_id: row for row in session.execute(
+        select(LabellingResult.capture_id, LabellingResult.id, LabellingResult.model_version_id,
+               ModelVersion.version, LabellingResult.job_id, LabellingResult.created_at)
+        .join(ModelVersion, ModelVersion.id == LabellingResult.model_version_id)
+        .where(LabellingResult.id.in_(newest)))}
+    return [_capture_out(capture, jobs.get(capture.job_id), results.get(capture.id))
+            for capture in captures]
+
+
+def _capture_out(capture: Capture, job: Job | None, result: Row | None) -> CaptureOut:
     if job is None:
         state = "labelled" if result else "pending"
     else:
         state = "labelled" if job.state == "succeeded" else job.state
-    result_out = None
-    if result is not None:
-        version = session.get(ModelVersion, result.model_version_id).version
-        result_out = ResultOut(id=result.id, model_version_id=result.model_version_id,
-                               version=version, job_id=result.job_id, created_at=result.created_at)
     return CaptureOut(id=capture.id, session_id=capture.session_id, file_name=capture.file_name,
                       sha256=capture.blob_sha256, frames=capture.frames, rate=capture.rate,
                       state=state, job=JobOut.model_validate(job) if job else None,
-                      result=result_out)
+                      result=ResultOut.model_validate(result) if result else None)
 
 
 def session_out(session: Session, lab_session: CaptureSession) -> SessionOut:
     """The session with all its captures."""
     summary = SessionSummaryOut.model_validate(lab_session).model_dump()
-    return SessionOut(**summary,
-                      captures=[capture_out(session, capture) for capture in lab_session.captures])
+    return SessionOut(**summary, captures=capture_outs(session, lab_session.captures))

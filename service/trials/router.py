@@ -6,7 +6,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, Form, UploadFile
 from sqlalchemy import select
 
-from service.deps import DbSession, Limit, MarkerSetDep, Offset, Operator, Reader
+from service.deps import DbSession, KeyFirst, Limit, MarkerSetDep, Offset, Operator, Reader
 from service.errors import Problem, problems
 from service.pagination import paginate
 from service.schemas import Page
@@ -16,7 +16,7 @@ from service.trials.service import add_trial, missing_labels
 from service.uploads import read_uploads
 
 router = APIRouter(prefix="/marker-sets/{marker_set_id}/trials", tags=["training trials"],
-                   responses=problems(401, 403, 404, 422))
+                   responses=problems(401, 403, 404, 422), route_class=KeyFirst)
 
 
 @router.post("", status_code=201, response_model=list[TrialOut], responses=problems(413))

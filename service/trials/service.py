@@ -6,6 +6,7 @@ from pathlib import PurePath
 from typing import TYPE_CHECKING
 
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from service.blobs import service as blobs
@@ -24,14 +25,15 @@ def missing_labels(marker_set: MarkerSet, upload: Upload) -> list[str]:
 
 def add_trial(session: Session, marker_set: MarkerSet, upload: Upload,
               subject: str | None) -> TrainingTrial:
-    """Store a trial (flushed); the same file again gives the trial stored before.
+    """Store a trial (flushed); the same file again, even in a concurrent upload, gives the
+    trial stored before.
 
     The subject defaults to the file's SUBJECTS:NAMES, or else the file name.
     """
     sha256 = blobs.store(session, upload.file).sha256
-    existing = session.scalars(select(TrainingTrial).where(
-        TrainingTrial.marker_set_id == marker_set.id, TrainingTrial.blob_sha256 == sha256)).first()
-    if existing is not None:
+    stored = select(TrainingTrial).where(TrainingTrial.marker_set_id == marker_set.id,
+                                         TrainingTrial.blob_sha256 == sha256)
+    if (existing := session.scalars(stored).first()) is not None:
         return existing
     trial = TrainingTrial(
         marker_set_id=marker_set.id,
@@ -42,6 +44,9 @@ def add_trial(session: Session, marker_set: MarkerSet, upload: Upload,
         frames=upload.frames,
         rate=upload.rate,
     )
-    session.add(trial)
-    session.flush()
+    try:
+        with session.begin_nested():
+            session.add(trial)
+    except IntegrityError:  # a concurrent upload of the file committed it first
+        return session.scalars(stored).one()
     return trial
