@@ -2,24 +2,50 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import re
 import sys
 from pathlib import Path
 
 AXES = {"x": 0, "y": 1, "z": 2}
+# Training parameters whose options are written out below: their text forms are the command
+# line's own. `--ghost-rate` is `autolabel evaluate`'s (ghosts of the simulated captures): the
+# training ghost rate keeps its default on the command line.
+CUSTOM = {"markers", "vertical", "ghost_rate"}
+
+
+def _add_options(group, spec: type, skip: set[str] = frozenset()) -> None:
+    """One option per parameter declared in `spec` (see autolabel.params), its default left out
+    (None) so that the declaration's holds; values are checked as they are parsed."""
+    from autolabel.params import ParameterError, check
+
+    for field in dataclasses.fields(spec):
+        if field.name in skip:
+            continue
+
+        def parse(text: str, name: str = field.name, many: bool = isinstance(field.default, tuple)):
+            try:
+                value = tuple(int(n) for n in re.split(r"[x,]", text) if n.strip()) if many else float(text)
+                return check(spec, name, int(value) if not many and value.is_integer() else value)
+            except (ValueError, ParameterError) as error:
+                raise argparse.ArgumentTypeError(str(error)) from None
+
+        shown = ",".join(map(str, field.default)) if isinstance(field.default, tuple) else field.default
+        group.add_argument(f"--{field.name.replace('_', '-')}", type=parse, metavar=field.name.split("_")[-1].upper(),
+                           help=f"{field.metadata['help']} (default: {shown})")
 
 
 def add_commands(commands: argparse._SubParsersAction) -> None:
     """Register the method's subcommands on the `autolabel` parser."""
+    from autolabel.params import LabelOptions, TrainingParams
+
     model_options = argparse.ArgumentParser(add_help=False)
     group = model_options.add_argument_group("model")
     group.add_argument("--markers", help="marker set: comma-separated labels, or @FILE with one label per line "
                        "(default: the labels common to all training trials)")
     group.add_argument("--vertical", choices=sorted(AXES), help="vertical axis (default: detected)")
-    group.add_argument("--grid", default="6x4x6", help="sensor grid, forward x left x up (paper: 3x2x2)")
-    group.add_argument("--hidden", default="256,256", help="hidden layer widths (paper: one layer, e.g. 64)")
-    group.add_argument("--epochs", type=int, default=60, help="passes over the training frames")
-    group.add_argument("--seed", type=int, default=0, help="random seed")
+    _add_options(group, TrainingParams, skip=CUSTOM)
 
     train = commands.add_parser("train", parents=[model_options], help="train a model from labelled trials")
     train.add_argument("trials", nargs="+", metavar="TRIAL", help="labelled C3D or TRC files")
@@ -31,23 +57,38 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     label.add_argument("--model", required=True, help="model file from `autolabel train`")
     label.add_argument("--out", required=True, metavar="LABELLED", help="labelled output (.c3d or .trc)")
     label.add_argument("--report", metavar="REPORT.json", help="write the labelling report here")
-    label.add_argument("--min-confidence", type=float, metavar="C",
-                       help="leave fragments labelled with less confidence (0-1) unlabelled (default: the model's, 0)")
+    _add_options(label.add_argument_group("labelling"), LabelOptions)
     label.set_defaults(handler=_label)
 
     evaluate = commands.add_parser("evaluate", parents=[model_options],
                                    help="train on some subjects, label simulated captures of others, score")
-    evaluate.add_argument("--train", nargs="+", required=True, metavar="TRIAL", help="labelled training trials")
-    evaluate.add_argument("--test", nargs="+", required=True, metavar="TRIAL", help="labelled trials to simulate")
-    evaluate.add_argument("--occlusion-rate", type=float, default=0.0, help="occlusions per marker per second")
-    evaluate.add_argument("--occlusion-max", type=float, default=0.3, help="longest occlusion, seconds")
-    evaluate.add_argument("--ghost-rate", type=float, default=0.0, help="transient ghost points per frame")
-    evaluate.add_argument("--heading", default="random", help="heading turn in degrees, or 'random'")
-    evaluate.add_argument("--capture-seed", type=int, default=0, help="seed of the simulated captures")
-    evaluate.add_argument("--enter-leave", type=float, default=0.0,
-                          help="seconds over which markers appear one by one at the start and vanish at the end")
+    which = evaluate.add_argument_group("trials (--train and --test, or --loso)")
+    which.add_argument("--train", nargs="+", metavar="TRIAL", help="labelled training trials")
+    which.add_argument("--test", nargs="+", metavar="TRIAL", help="labelled trials to simulate")
+    which.add_argument("--loso", nargs="+", metavar="DIR",
+                       help="leave one subject out on each dataset DIR, whose subfolders are its subjects: "
+                            "train on at most 5 others, label the held-out one, for every subject in turn")
+    which.add_argument("--glob", action="append", metavar="PATTERN",
+                       help="with --loso, the trial files to take (repeatable; default: every .c3d and .trc "
+                            "file but static trials, named *static* or *_ST.*)")
+    capture = evaluate.add_argument_group("simulated captures")
+    capture.add_argument("--profile", type=_profiles, default=(), metavar="NAMES",
+                         help="capture profiles, comma-separated: harsh (all of them), short-ghosts, long-ghosts, "
+                              "reflections, merges, occlusions, noise, heading")
+    capture.add_argument("--as-recorded", action="store_true",
+                         help="the captures hold every point of the trials, markers the model lacks included")
+    capture.add_argument("--file-format", choices=["trc", "c3d"],
+                         help="pass each capture through a file of this format in metres")
+    capture.add_argument("--occlusion-rate", type=float, default=0.0, help="occlusions per marker per second")
+    capture.add_argument("--occlusion-max", type=float, default=0.3, help="longest occlusion, seconds")
+    capture.add_argument("--ghost-rate", type=float, default=0.0, help="transient ghost points per frame")
+    capture.add_argument("--heading", default="random", help="heading turn in degrees, or 'random'")
+    capture.add_argument("--capture-seed", type=int, default=0, help="seed of the simulated captures")
+    capture.add_argument("--enter-leave", type=float, default=0.0,
+                         help="seconds over which markers appear one by one at the start and vanish at the end")
     evaluate.add_argument("--gap-lengths", default="0.1,0.2,0.3",
-                          help="gap lengths (s) for scoring gap filling on the test trials; empty to skip")
+                          help="gap lengths (s) for scoring gap filling on the test trials (not with --loso); "
+                               "empty to skip")
     evaluate.set_defaults(handler=_evaluate)
 
 
@@ -65,26 +106,20 @@ def run(args: argparse.Namespace) -> int:
         return 130
 
 
+def _given(args: argparse.Namespace, spec: type) -> dict:
+    """The parameters of `spec` given on the command line."""
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(spec)
+            if f.name not in CUSTOM and getattr(args, f.name, None) is not None}
+
+
 def _params(args: argparse.Namespace) -> dict:
-    try:
-        grid = tuple(int(n) for n in args.grid.lower().split("x"))
-        hidden = tuple(int(n) for n in args.hidden.split(",") if n.strip())
-    except ValueError:
-        raise _usage(f"--grid must look like 6x4x6 and --hidden like 256,256 (got {args.grid!r}, {args.hidden!r})")
-    if len(grid) != 3 or min(grid) < 1:
-        raise _usage(f"--grid needs three positive counts, got {args.grid!r}")
+    from autolabel.params import TrainingParams
+
     markers = None
     if args.markers:
         text = Path(args.markers[1:]).read_text() if args.markers.startswith("@") else args.markers.replace(",", "\n")
         markers = [m.strip() for m in text.splitlines() if m.strip()]
-    return {"markers": markers, "vertical": AXES.get(args.vertical), "grid": grid, "hidden": hidden,
-            "epochs": args.epochs, "seed": args.seed}
-
-
-def _usage(message: str) -> Exception:
-    from autolabel.trial import TrialError
-
-    return TrialError(message)
+    return {"markers": markers, "vertical": AXES.get(args.vertical), **_given(args, TrainingParams)}
 
 
 def _fit(paths: list[str], params: dict):
@@ -105,19 +140,18 @@ def _train(args: argparse.Namespace) -> int:
 def _label(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from autolabel import Labeller
     from autolabel.io import read_trial, write_trial
+    from autolabel.model import Labeller
+    from autolabel.params import LabelOptions
 
     model = Labeller.load(args.model)
-    if args.min_confidence is not None:
-        model.min_confidence = args.min_confidence
     capture = read_trial(args.capture)
     with tqdm(total=100, desc="labelling", unit="%", disable=None, leave=False) as bar:
         def progress(fraction: float, message: str) -> None:
             bar.set_postfix_str(message)
             bar.update(round(100 * fraction) - bar.n)
 
-        labelled, report = model.label(capture, progress)
+        labelled, report = model.label(capture, progress, options=LabelOptions(**_given(args, LabelOptions)))
     write_trial(args.out, labelled)
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=1))
@@ -127,20 +161,45 @@ def _label(args: argparse.Namespace) -> int:
     return 0
 
 
+def _profiles(text: str) -> tuple[str, ...]:
+    from autolabel.simulate import profile_names
+
+    try:
+        return profile_names(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    from autolabel.evaluation import leave_one_subject_out, read_dataset, subject_of
     from autolabel.io import read_trial
     from autolabel.simulate import evaluate, overall, score_gap_fill
 
-    heading = None if args.heading == "random" else float(args.heading)
+    options = {"profiles": args.profile, "as_recorded": args.as_recorded, "file_format": args.file_format,
+               "occlusion_rate": args.occlusion_rate, "occlusion_max": args.occlusion_max,
+               "ghost_rate": args.ghost_rate, "enter_leave": args.enter_leave,
+               "heading": None if args.heading == "random" else float(args.heading)}
+    if args.loso:
+        if args.train or args.test:
+            raise _usage("--loso trains and tests on every subject in turn: give it without --train and --test")
+        for folder in args.loso:
+            groups = read_dataset(folder, args.glob)
+            print(f"{folder}: leave one subject out, {len(groups)} subjects", flush=True)
+            loso = leave_one_subject_out(groups, _params(args), {"": options}, seed=args.capture_seed)[""]
+            print(format_table(loso.rows + [loso.total]))
+            worst = loso.worst
+            print(f"worst subject: {worst['subject']}, {worst['correct']:.3%} right, {worst['wrong']:.3%} wrong")
+            print()
+        return 0
+    if not (args.train and args.test):
+        raise _usage("evaluate needs --train and --test, or --loso")
     model = _fit(args.train, _params(args))
-    train_subjects = {_subject(read_trial(p), p) for p in args.train}
+    train_subjects = {subject_of(read_trial(p), p) for p in args.train}
     tests = [read_trial(path) for path in args.test]
     for trial, path in zip(tests, args.test):
-        if _subject(trial, path) in train_subjects:
-            print(f"warning: {path} is of a training subject ({_subject(trial, path)})", file=sys.stderr)
-    results = evaluate(model, tests, seed=args.capture_seed, occlusion_rate=args.occlusion_rate,
-                       occlusion_max=args.occlusion_max, ghost_rate=args.ghost_rate, heading=heading,
-                       enter_leave=args.enter_leave)
+        if subject_of(trial, path) in train_subjects:
+            print(f"warning: {path} is of a training subject ({subject_of(trial, path)})", file=sys.stderr)
+    results = evaluate(model, tests, seed=args.capture_seed, **options)
     for result, path in zip(results, args.test):
         result["trial"] = path
     print(format_table(results + [overall(results)]))
@@ -154,16 +213,15 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def format_table(results: list[dict]) -> str:
-    """Scores as an aligned text table, one row per trial."""
+    """Scores as an aligned text table, one row per trial (or held-out subject)."""
     width = max(len(r["trial"]) for r in results)
-    lines = [f"{'trial':<{width}}  {'samples':>8}  {'correct':>8}  {'wrong':>7}  {'missing':>7}  {'ends':>7}"]
+    extra = all("extra_labelled" in r for r in results)
+    lines = [f"{'trial':<{width}}  {'samples':>8}  {'correct':>8}  {'wrong':>7}  {'missing':>7}  {'ends':>7}  "
+             f"{'review':>7}  {'flagged':>7}  {'w<=m':>4}" + ("  extra labelled" if extra else "")]
     for r in results:
         lines.append(f"{r['trial']:<{width}}  {r['samples']:>8}  {r['correct']:>8.3%}  {r['wrong']:>7.3%}  "
-                     f"{r['missing']:>7.3%}  {r['ends']:>7.1%}")
-    lines.append("ends: markers labelled correctly in the first and the last frame in which they are seen")
+                     f"{r['missing']:>7.3%}  {r['ends']:>7.1%}  {r['review_recall']:>7.1%}  {r['flagged']:>7.1%}  "
+                     f"{'yes' if r['wrong'] <= r['missing'] else 'NO':>4}" + (f"  {r['extra_labelled']:>14}" if extra else ""))
+    lines.append("ends: markers labelled right in their first and last seen frame; review: wrong samples in the "
+                 "report's review ranges; flagged: frames in them; w<=m: wrong at most missing")
     return "\n".join(lines)
-
-
-def _subject(trial, path: str) -> str:
-    """The trial's subject: its SUBJECTS:NAMES, or else the folder it lies in."""
-    return trial.subject or Path(path).resolve().parent.name

@@ -1,25 +1,46 @@
 """The Labeller: learns marker positions from sensor readings, and labels captures."""
 from __future__ import annotations
 
+import json
+import os
 import platform
+import zipfile
 from typing import Callable, BinaryIO
 
 import numpy as np
-import torch
 from scipy.optimize import linear_sum_assignment
 
 from autolabel import fill, tracking
-from autolabel.network import MarkerNet, sensor_readings
+from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import box, centroids, detect_vertical, principal_heading, rotation
+from autolabel.params import LabelOptions, TrainingParams, check
 from autolabel.trial import Trial, TrialError
 
 Progress = Callable[[float, str], None]
-FORMAT = "autolabel-model/1"
+FORMAT = "autolabel-model/2"  # an npz file: the arrays, and "meta", JSON of everything else
+TORCH_FORMAT = "autolabel-model/1"  # before: a torch.save file, which only torch can read
+PREDICT_CHUNK = 2048  # frames per pass through the network: bounds its working memory
 MIN_EPOCH = 10_000  # augmented frames per epoch at least, so that small training sets train enough
+SCALING_FRAMES = 8192  # augmented frames whose extremes set the input and output scaling
+# Ghosts in training: as many as the ghost rate allows, each near a marker. Chosen by hand;
+# the spread is a little above that of the ghosts of simulated captures (simulate._ghosts, 50 mm).
+TRAINING_GHOSTS = 4
+GHOST_SPREAD = 60.0  # mm, standard deviation about the marker
+# The heading search (estimate). Headings are tried every 30 degrees: the network is trained
+# within heading_jitter (20) of the reference heading, so one candidate lies well inside that.
+HEADING_STEP = 30.0  # degrees
+HEADING_FRAMES = 120  # frames, spread over the capture, that judge a heading: enough for a stable mean
+HEADING_CORRECTIONS = 3  # Procrustes corrections after the search; the second and third change little
+MISFIT_CLIP = 150.0  # mm: a point or estimate farther than this from any other counts this much
+BOX_FRAMES = 2000  # frames, spread over the capture, whose quantiles bound the sensor box
 
 
 class ModelFileError(TrialError):
     """A model file that cannot be loaded (corrupt, or from an incompatible version)."""
+
+
+class NotFittedError(ValueError, AttributeError):
+    """A Labeller used before it was trained (`fit`) or loaded (`load`)."""
 
 
 def _scale(x, lo, hi):
@@ -36,71 +57,20 @@ def _mean_shape_angle(shape: np.ndarray, reference: np.ndarray) -> float:
     return float(np.arctan2((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(), (a * b).sum()))
 
 
-class Labeller:
+class Labeller(TrainingParams):
     """Autolabeller for one marker set, after Holzreiter (2005), in the style of scikit-learn.
 
-    Parameters are stored as given; `fit` learns the network (attributes ending in `_`),
-    `label` labels a capture, `save`/`load` round-trip everything through one file.
+    The training parameters (`TrainingParams`, keyword-only) are stored as given and checked
+    by `fit`, which learns the network (attributes ending in `_`); `label` labels a capture
+    with `LabelOptions`; `save`/`load` round-trip everything through one file.
     """
-
-    def __init__(
-        self,
-        markers: list[str] | None = None,
-        vertical: int | None = None,
-        grid: tuple[int, int, int] = (6, 4, 6),
-        hidden: tuple[int, ...] = (256, 256),
-        epochs: int = 60,
-        batch_size: int = 256,
-        learning_rate: float = 2e-3,
-        heading_jitter: float = 20.0,
-        scale_jitter: float = 0.05,
-        noise: float = 2.0,
-        hide_fraction: float = 0.2,
-        ghost_rate: float = 0.5,
-        box_quantile: float = 0.01,
-        max_acceleration: float = 300.0,
-        reach: float = 300.0,
-        reject_cost: float = 0.8,
-        sure_length: float = 0.06,
-        near_reach: float = 45.0,
-        min_confidence: float = 0.0,
-        review_confidence: float = 0.3,
-        recheck_confidence: float = 0.5,
-        max_gap: float = 0.2,
-        seed: int = 0,
-    ):
-        self.markers = markers
-        self.vertical = vertical
-        self.grid = grid
-        self.hidden = hidden
-        self.epochs = epochs
-        self.batch_size = batch_size
-        self.learning_rate = learning_rate
-        self.heading_jitter = heading_jitter
-        self.scale_jitter = scale_jitter
-        self.noise = noise
-        self.hide_fraction = hide_fraction
-        self.ghost_rate = ghost_rate
-        self.box_quantile = box_quantile
-        self.max_acceleration = max_acceleration
-        self.reach = reach
-        self.reject_cost = reject_cost
-        self.sure_length = sure_length
-        self.near_reach = near_reach
-        self.min_confidence = min_confidence
-        self.review_confidence = review_confidence
-        self.recheck_confidence = recheck_confidence
-        self.max_gap = max_gap
-        self.seed = seed
-
-    def get_params(self) -> dict:
-        """The constructor parameters, as given."""
-        names = self.__init__.__code__.co_varnames[1 : self.__init__.__code__.co_argcount]
-        return {name: getattr(self, name) for name in names}
 
     # ----------------------------------------------------------------------------- training
     def fit(self, trials: list[Trial], progress: Progress | None = None) -> "Labeller":
         """Learn the marker set's network from labelled trials; returns self."""
+        import torch
+
+        self.validate_params()
         if not trials:
             raise TrialError("no training trials given")
         markers = list(self.markers) if self.markers else _common_labels(trials)
@@ -128,8 +98,9 @@ class Labeller:
         pool = torch.as_tensor(np.concatenate(shapes), dtype=torch.float32)
         pool_box = torch.as_tensor(np.concatenate(boxes), dtype=torch.float32)
         self.scaling_ = self._fit_scaling(pool, pool_box)
-        self.net_ = MarkerNet(int(np.prod(self.grid)), 3 * len(markers), tuple(self.hidden))
-        loss = self._train(pool, pool_box, progress)
+        layers = torch_layers(int(np.prod(self.grid)), 3 * len(markers), self.hidden)
+        loss = self._train(layers, pool, pool_box, progress)
+        self.net_ = MarkerNet.from_torch(layers)
         self.metrics_ = {
             "training_loss": loss,
             "training_frames": int(len(pool)),
@@ -146,7 +117,9 @@ class Labeller:
         return detect_vertical(points)
 
     def _augment(self, pool, pool_box, index, generator):
-        """Inputs (scaled sensor readings) and targets (box units) for a batch of pool frames."""
+        """Inputs (sensor readings) and targets (box units) for a batch of pool frames."""
+        import torch
+
         markers = pool[index]
         lo, hi = pool_box[index, 0], pool_box[index, 1]
         b, m, _ = markers.shape
@@ -159,38 +132,40 @@ class Labeller:
         seen = markers + torch.randn(markers.shape, generator=generator) * self.noise
         hide = torch.rand(b, m, generator=generator) < torch.rand(b, 1, generator=generator) * self.hide_fraction
         seen = torch.where(hide[..., None] | torch.isnan(seen), torch.nan, seen)
-        n_ghosts = 4
-        host = torch.randint(0, m, (b, n_ghosts), generator=generator)
+        host = torch.randint(0, m, (b, TRAINING_GHOSTS), generator=generator)
         ghosts = torch.gather(torch.nan_to_num(markers), 1, host[..., None].expand(-1, -1, 3))
-        ghosts = ghosts + torch.randn(ghosts.shape, generator=generator) * 60.0
-        present = torch.rand(b, n_ghosts, generator=generator) < self.ghost_rate / n_ghosts
+        ghosts = ghosts + torch.randn(ghosts.shape, generator=generator) * GHOST_SPREAD
+        present = torch.rand(b, TRAINING_GHOSTS, generator=generator) < self.ghost_rate / TRAINING_GHOSTS
         ghosts = torch.where(present[..., None], ghosts, torch.nan)
         cloud = torch.cat([seen, ghosts], dim=1)
         centre = torch.nanmean(cloud, dim=1, keepdim=True)
         grid = torch.tensor(self.grid, dtype=torch.float32)
         to_box = lambda p: (p - centre - lo[:, None]) / (hi - lo)[:, None] * grid  # noqa: E731
-        return sensor_readings(to_box(cloud), self.grid), to_box(markers)
+        return torch.from_numpy(sensor_readings(to_box(cloud).numpy(), self.grid)), to_box(markers)
 
-    def _fit_scaling(self, pool, pool_box) -> dict:
+    def _fit_scaling(self, pool, pool_box) -> dict[str, np.ndarray]:
+        """Input and output ranges `[S]`, `[3M]` (float32) that scale both to 0.25-0.75."""
+        import torch
+
         generator = torch.Generator().manual_seed(self.seed)
-        index = torch.randint(0, len(pool), (8192,), generator=generator)
+        index = torch.randint(0, len(pool), (SCALING_FRAMES,), generator=generator)
         inputs, targets = self._augment(pool, pool_box, index, generator)
-        targets = targets.flatten(1)
-        return {
-            "in_lo": inputs.amin(0), "in_hi": inputs.amax(0) + 1e-6,
-            "out_lo": torch.nan_to_num(targets, nan=0).amin(0), "out_hi": torch.nan_to_num(targets, nan=0).amax(0) + 1e-6,
-        }
+        targets = torch.nan_to_num(targets.flatten(1), nan=0)
+        ranges = {"in_lo": inputs.amin(0), "in_hi": inputs.amax(0) + 1e-6,
+                  "out_lo": targets.amin(0), "out_hi": targets.amax(0) + 1e-6}
+        return {name: value.numpy() for name, value in ranges.items()}
 
-    def _train(self, pool, pool_box, progress: Progress | None) -> float:
+    def _train(self, net, pool, pool_box, progress: Progress | None) -> float:
+        import torch
         from tqdm import tqdm
 
         generator = torch.Generator().manual_seed(self.seed + 1)
         steps_per_epoch = int(np.ceil(max(len(pool), MIN_EPOCH) / self.batch_size))
         total = self.epochs * steps_per_epoch
-        optimiser = torch.optim.AdamW(self.net_.parameters(), lr=self.learning_rate, weight_decay=1e-4)
+        optimiser = torch.optim.AdamW(net.parameters(), lr=self.learning_rate, weight_decay=1e-4)
         schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, max_lr=self.learning_rate, total_steps=total)
-        s = self.scaling_
-        self.net_.train()
+        s = {name: torch.from_numpy(value) for name, value in self.scaling_.items()}
+        net.train()
         running = 0.0
         bar = tqdm(range(total), desc="training", unit="step", disable=None, leave=False)
         for step in bar:
@@ -198,7 +173,7 @@ class Labeller:
             inputs, targets = self._augment(pool, pool_box, index, generator)
             targets = _scale(targets.flatten(1), s["out_lo"], s["out_hi"])
             known = ~torch.isnan(targets)
-            output = self.net_(_scale(inputs, s["in_lo"], s["in_hi"]))
+            output = net(_scale(inputs, s["in_lo"], s["in_hi"]))
             loss = ((output - torch.nan_to_num(targets)) ** 2 * known).sum() / known.sum()
             optimiser.zero_grad()
             loss.backward()
@@ -207,7 +182,6 @@ class Labeller:
             running = 0.98 * running + 0.02 * loss.item() if step else loss.item()
             if progress and step % steps_per_epoch == 0:
                 progress(step / total, f"training epoch {step // steps_per_epoch + 1}/{self.epochs}")
-        self.net_.eval()
         return running
 
     # ---------------------------------------------------------------------------- estimation
@@ -216,19 +190,18 @@ class Labeller:
 
         `turn` takes world axes to the body frame (body = world @ turn), whose box is `lo`-`hi`.
         """
-        grid = np.asarray(self.grid, dtype=np.float64)
-        to_units = torch.as_tensor(grid / (hi - lo), dtype=torch.float32)
-        origin = torch.as_tensor(lo, dtype=torch.float32)
-        forward = torch.as_tensor(turn, dtype=torch.float32)
+        self._check_is_fitted()
+        to_units = (np.asarray(self.grid, dtype=np.float64) / (hi - lo)).astype(np.float32)
+        origin, forward = lo.astype(np.float32), turn.astype(np.float32)
         s = self.scaling_
-        out = []
-        with torch.no_grad():
-            for chunk in torch.split(torch.as_tensor(centred, dtype=torch.float32), 2048):
-                units = (chunk @ forward - origin) * to_units
-                readings = _scale(sensor_readings(units, self.grid), s["in_lo"], s["in_hi"])
-                body = _unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3)
-                out.append((body / to_units + origin) @ forward.T)
-        return torch.cat(out).double().numpy()
+        out = np.empty((len(centred), len(self.markers_), 3))
+        for start in range(0, len(centred), PREDICT_CHUNK):
+            chunk = centred[start : start + PREDICT_CHUNK].astype(np.float32)
+            units = (chunk @ forward - origin) * to_units
+            readings = _scale(sensor_readings(units, self.grid), s["in_lo"], s["in_hi"])
+            body = _unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3)
+            out[start : start + len(chunk)] = (body / to_units + origin) @ forward.T
+        return out
 
     def estimate(self, points: np.ndarray, vertical: int) -> tuple[np.ndarray, float]:
         """Network estimates `[F, M, 3]` (world mm) for anonymous points, and the heading used.
@@ -239,19 +212,19 @@ class Labeller:
         centre = centroids(points)
         centred = points - centre[:, None]
         frames = np.flatnonzero(~np.isnan(centre[:, 0]))
-        sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), 120)).astype(int)]]
-        box_sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), 2000)).astype(int)]]
+        sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), HEADING_FRAMES)).astype(int)]]
+        box_sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), BOX_FRAMES)).astype(int)]]
 
         def misfit(heading: float) -> float:
             turn = rotation(vertical, heading)
             est = self._predict(sample, turn, *box(sample @ turn, self.box_quantile))
-            d = np.linalg.norm(est[:, :, None] - sample[:, None], axis=-1)  # [F, M, N]
-            d = np.minimum(np.nan_to_num(d, nan=1e9), 150.0)
+            d = np.sqrt(_squared_distances(est, sample))  # [F, M, N]
+            d = np.minimum(np.nan_to_num(d, nan=MISFIT_CLIP), MISFIT_CLIP)
             return float(d.min(axis=2).mean() + d.min(axis=1).mean())
 
-        candidates = np.radians(np.arange(0, 360, 30.0))
+        candidates = np.radians(np.arange(0, 360, HEADING_STEP))
         heading = min(candidates, key=misfit)
-        for _ in range(3):
+        for _ in range(HEADING_CORRECTIONS):
             heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
         est = self._predict(centred, turn, *box(box_sample @ turn, self.box_quantile))
@@ -266,23 +239,26 @@ class Labeller:
         body = centred @ turn
         est = self._predict(centred, turn, *box(body, self.box_quantile)) @ turn
         paired = np.full_like(est, np.nan)
+        distances = np.sqrt(_squared_distances(est, body))  # [F, M, N]
         for f in range(len(body)):
             valid = np.flatnonzero(~np.isnan(body[f, :, 0]))
-            cost = np.linalg.norm(est[f][:, None] - body[f, valid][None], axis=-1)
-            rows, cols = linear_sum_assignment(cost)
+            rows, cols = linear_sum_assignment(distances[f][:, valid])
             paired[f, rows] = body[f, valid[cols]]
         shape = np.nanmean(paired, axis=0)
         known = ~np.isnan(shape[:, 0])
         return -_mean_shape_angle(shape[known], self.reference_shape_[known])
 
     # ------------------------------------------------------------------------------ labelling
-    def label(self, trial: Trial, progress: Progress | None = None) -> tuple[Trial, dict]:
+    def label(self, trial: Trial, progress: Progress | None = None, *,
+              options: LabelOptions | None = None) -> tuple[Trial, dict]:
         """Label a capture: the full autotracking procedure. Returns the labelled trial and a report.
 
         The labelled trial has one point per marker of the marker set, in order, then the
         points that took no label as `*0`, `*1`, ...; `filled` marks interpolated samples.
         """
         step = progress or (lambda fraction, message: None)
+        options = options or LabelOptions()
+        self._check_is_fitted()
         points = np.ascontiguousarray(trial.points)  # frame by frame, as every stage reads it
         valid = ~np.isnan(points[..., 0])
         if not valid.any():
@@ -292,7 +268,7 @@ class Labeller:
         step(0.0, "estimating marker positions")
         estimates, heading = self.estimate(points, vertical)
         dt = 1.0 / trial.rate
-        gate = self.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
+        gate = options.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
         step(0.2, "tracking")
         fragment = tracking.link(points, estimates, gate, 2 * gate, 2 * self.noise)
         span = tracking.spans(fragment)
@@ -309,19 +285,19 @@ class Labeller:
         # Long fragments are labelled first, from the network's estimates over their whole life.
         in_trusted = fragment[trusted]
         seen = np.bincount(in_trusted[in_trusted >= 0], minlength=len(span))
-        long = seen >= self.sure_length * trial.rate
-        costs = tracking.fragment_costs(points, fragment, estimates, self.reach)
-        labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, self.reject_cost, long)
+        long = seen >= options.sure_length * trial.rate
+        costs = tracking.fragment_costs(points, fragment, estimates, options.reach)
+        labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, options.reject_cost, long)
         labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
         step(0.6, "checking fragments")
         sure = (labels >= 0) & np.isin(np.arange(len(span)), np.concatenate(alive))
         known = tracking.trajectories(points, fragment, labels, n_markers)
         # Fragments labelled at a seed frame are sure, but a close call among them is checked
         # against where the other markers' rigid donors carry each label.
-        doubt = sure & (confidence < self.recheck_confidence)
+        doubt = sure & (confidence < options.recheck_confidence)
         ranking = fill.rigid_donors(known)
         labels, confidence = _recheck(points, fragment, labels, confidence, span, known, ranking, doubt,
-                                      self.near_reach, self.reject_cost)
+                                      options.near_reach, options.reject_cost)
         if (~sure).any():
             # The rest (markers seen again after a gap, ghosts, markers seen briefly) are
             # decided against where the sure markers' rigid neighbours carry each missing
@@ -329,18 +305,18 @@ class Labeller:
             # more than a missing one.
             unsure = ~sure[fragment] & (fragment >= 0)
             near = fill.rigid_predictions(known, unsure.any(axis=1), ranking)
-            costs = tracking.fragment_costs(points, fragment, near, self.near_reach, ~sure)
+            costs = tracking.fragment_costs(points, fragment, near, options.near_reach, ~sure)
             decided = labels >= 0
-            labels, again = tracking.assign_labels(costs, span, [], n_frames, self.reject_cost, ~sure, labels)
+            labels, again = tracking.assign_labels(costs, span, [], n_frames, options.reject_cost, ~sure, labels)
             confidence = np.where(decided, confidence, again)
-        labels = np.where(confidence >= self.min_confidence, labels, -1)
+        labels = np.where(confidence >= options.min_confidence, labels, -1)
         step(0.8, "filling gaps")
         measured = tracking.trajectories(points, fragment, labels, n_markers)
-        markers, filled, gap_report = fill.fill_gaps(measured, int(round(self.max_gap * trial.rate)),
+        markers, filled, gap_report = fill.fill_gaps(measured, int(round(options.max_gap * trial.rate)),
                                                      fill.spline_frames(trial.rate), ranking)
         extra = _unlabelled(points, fragment, labels, span)
-        doubtful = self._doubtful(markers, estimates, filled) | _low_confidence(fragment, labels, confidence,
-                                                                                  self.review_confidence)
+        doubtful = self._doubtful(markers, estimates, filled, options.reach) | _low_confidence(fragment, labels, confidence,
+                                                                                  options.review_confidence)
         report = {
             "file": trial.name,
             "frames": n_frames,
@@ -374,48 +350,69 @@ class Labeller:
                     trial.name, trial.subject, all_filled, trial.source)
         return out, report
 
-    def _doubtful(self, labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray) -> np.ndarray:
+    def _doubtful(self, labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
         """Frames where a measured label lies farther than `reach` from the network's estimate."""
-        far = ((labelled - estimates) ** 2).sum(axis=-1) > self.reach**2
+        far = ((labelled - estimates) ** 2).sum(axis=-1) > reach**2
         return (far & ~filled).any(axis=1)
 
+    def _check_is_fitted(self) -> None:
+        if not hasattr(self, "net_"):
+            raise NotFittedError("this Labeller is not trained: call `fit`, or `Labeller.load` a model file")
+
     # ---------------------------------------------------------------------------- persistence
-    def save(self, file: str | BinaryIO) -> None:
-        """Write the whole model (weights, marker set, normalisation, metrics, versions) to one file."""
-        torch.save(
-            {
-                "format": FORMAT,
-                "params": self.get_params(),
-                "markers": self.markers_,
-                "scaling": self.scaling_,
-                "reference_shape": torch.as_tensor(self.reference_shape_),
-                "weights": self.net_.state_dict(),
-                "metrics": self.metrics_,
-                "versions": self.versions_,
-            },
-            file,
-        )
+    def save(self, file: str | os.PathLike | BinaryIO) -> None:
+        """Write the whole model (weights, marker set, normalisation, metrics, versions) to one
+        npz file: plain arrays and a JSON "meta" entry; `load` reads it without torch."""
+        self._check_is_fitted()
+        meta = {"format": FORMAT, "params": self.get_params(), "markers": self.markers_,
+                "metrics": self.metrics_, "versions": self.versions_}
+        arrays = {"reference_shape": self.reference_shape_, **{f"scaling_{k}": v for k, v in self.scaling_.items()}}
+        for i, (weight, bias) in enumerate(zip(self.net_.weights, self.net_.biases)):
+            arrays[f"weight_{i}"], arrays[f"bias_{i}"] = weight, bias
+        if isinstance(file, (str, os.PathLike)):  # np.savez would add ".npz" to the name
+            with open(file, "wb") as handle:
+                np.savez(handle, meta=np.array(json.dumps(meta)), **arrays)
+        else:
+            np.savez(file, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
-    def load(cls, file: str | BinaryIO) -> "Labeller":
+    def load(cls, file: str | os.PathLike | BinaryIO) -> "Labeller":
         """Read a model written by `save`; a file that is not one gives ModelFileError."""
-        name = file if isinstance(file, str) else getattr(file, "name", "model")
+        name = str(file) if isinstance(file, (str, os.PathLike)) else getattr(file, "name", "model")
         try:
-            state = torch.load(file, weights_only=True)
-        except Exception as error:  # torch raises many types for a bad file
+            with np.load(file, allow_pickle=False) as npz:
+                arrays = {key: npz[key] for key in npz.files}
+            meta = json.loads(str(arrays.pop("meta")))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile) as error:
+            if _is_torch_file(file):
+                raise ModelFileError(f"{name}: a model file of format {TORCH_FORMAT} (torch), which this version "
+                                     "no longer reads: train the model again (`autolabel train`, or POST "
+                                     "/marker-sets/{id}/models)") from None
             raise ModelFileError(f"{name}: not an autolabel model file ({error.__class__.__name__})") from None
-        if not isinstance(state, dict) or state.get("format") != FORMAT:
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise ModelFileError(f"{name}: not an autolabel model file of format {FORMAT}")
-        model = cls(**state["params"])
-        model.markers_ = state["markers"]
-        model.scaling_ = state["scaling"]
-        model.reference_shape_ = state["reference_shape"].numpy()
-        model.net_ = MarkerNet(int(np.prod(model.grid)), 3 * len(model.markers_), tuple(model.hidden))
-        model.net_.load_state_dict(state["weights"])
-        model.net_.eval()
-        model.metrics_ = state["metrics"]
-        model.versions_ = state["versions"]
+        try:
+            model = cls(**{key: check(TrainingParams, key, value) for key, value in meta["params"].items()})
+            layers = range(len(model.hidden) + 1)
+            model.net_ = MarkerNet(tuple(arrays[f"weight_{i}"] for i in layers),
+                                   tuple(arrays[f"bias_{i}"] for i in layers))
+            model.scaling_ = {k: arrays[f"scaling_{k}"] for k in ("in_lo", "in_hi", "out_lo", "out_hi")}
+            model.reference_shape_ = arrays["reference_shape"]
+            model.markers_, model.metrics_, model.versions_ = meta["markers"], meta["metrics"], meta["versions"]
+        except (KeyError, TypeError, TrialError) as error:
+            raise ModelFileError(f"{name}: an incomplete autolabel model file ({error})") from None
         return model
+
+
+def _is_torch_file(file: str | os.PathLike | BinaryIO) -> bool:
+    """Whether `file` is a zip archive as torch.save writes it (one folder holding data.pkl)."""
+    try:
+        if not isinstance(file, (str, os.PathLike)):
+            file.seek(0)
+        with zipfile.ZipFile(file) as archive:
+            return any(entry.endswith("/data.pkl") for entry in archive.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
 
 
 def _recheck(points, fragment, labels, confidence, span, known, ranking, doubtful, reach, threshold):
@@ -450,6 +447,11 @@ def _recheck(points, fragment, labels, confidence, span, known, ranking, doubtfu
             known[whole.any(axis=1), own] = np.nan
             known[whole.any(axis=1), best] = points[whole]
     return labels, confidence
+
+
+def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distances `[F, M, N]` between the points `a` `[F, M, 3]` and `b` `[F, N, 3]`."""
+    return sum((a[:, :, None, k] - b[:, None, :, k]) ** 2 for k in range(3))
 
 
 def _unlabelled(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray) -> np.ndarray:
@@ -495,6 +497,7 @@ def _common_labels(trials: list[Trial]) -> list[str]:
 
 def _versions() -> dict:
     import scipy
+    import torch
 
     from autolabel import __version__
 

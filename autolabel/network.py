@@ -1,39 +1,58 @@
-"""Virtual distance sensors and the MLP that maps their readings to marker positions."""
+"""Virtual distance sensors and the MLP that maps their readings to marker positions (numpy;
+torch only builds and trains the MLP)."""
 from __future__ import annotations
 
-import torch
-from torch import nn
+from dataclasses import dataclass
+
+import numpy as np
 
 
-def sensor_readings(box_points: torch.Tensor, grid: tuple[int, int, int]) -> torch.Tensor:
+def sensor_readings(box_points: np.ndarray, grid: tuple[int, int, int]) -> np.ndarray:
     """Readings `[B, S]` of sensors at the unit-cube centres of `grid`: s = sum_i exp(-d_i^2).
 
     `box_points` is `[B, N, 3]` in box units, NaN for absent points. The Gaussian separates
     per axis, so the sum is a product of three small factor tables contracted over points.
     """
-    valid = ~torch.isnan(box_points[..., :1])
-    pts = torch.nan_to_num(box_points)
-    factors = []
-    for axis, n in enumerate(grid):
-        centres = torch.arange(n, dtype=pts.dtype, device=pts.device) + 0.5
-        factors.append(torch.exp(-(pts[..., axis : axis + 1] - centres) ** 2))
-    fx, fy, fz = factors
-    xy = ((fx * valid).unsqueeze(-1) * fy.unsqueeze(-2)).flatten(2)  # [B, N, gx*gy], absent points 0
-    return torch.bmm(xy.transpose(1, 2), fz).flatten(1)  # [B, gx*gy*gz]
+    valid = ~np.isnan(box_points[..., :1])
+    pts = np.nan_to_num(box_points)
+    fx, fy, fz = (np.exp(-(pts[..., axis : axis + 1] - (np.arange(n, dtype=pts.dtype) + 0.5)) ** 2)
+                  for axis, n in enumerate(grid))
+    xy = ((fx * valid)[..., :, None] * fy[..., None, :]).reshape(*fx.shape[:2], -1)  # [B, N, gx*gy], absent 0
+    return np.matmul(xy.transpose(0, 2, 1), fz).reshape(len(box_points), -1)  # [B, gx*gy*gz]
 
 
-class MarkerNet(nn.Module):
-    """MLP from sensor readings (scaled to 0.25-0.75) to marker coordinates (scaled likewise)."""
+@dataclass(frozen=True)
+class MarkerNet:
+    """MLP from sensor readings (scaled to 0.25-0.75) to marker coordinates (scaled likewise):
+    linear layers `weights[i]` `[out, in]` and `biases[i]`, with SiLU between them."""
 
-    def __init__(self, n_inputs: int, n_outputs: int, hidden: tuple[int, ...]):
-        super().__init__()
-        layers: list[nn.Module] = []
-        width = n_inputs
-        for size in hidden:
-            layers += [nn.Linear(width, size), nn.SiLU()]
-            width = size
-        layers.append(nn.Linear(width, n_outputs))
-        self.layers = nn.Sequential(*layers)
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        for i, (weight, bias) in enumerate(zip(self.weights, self.biases)):
+            x = x @ weight.T + bias
+            if i < len(self.weights) - 1:
+                with np.errstate(over="ignore"):  # exp(-x) = inf: SiLU(x) = -0, as it should
+                    x = x / (1 + np.exp(-x))  # SiLU, as torch's: x * sigmoid(x)
+        return x
+
+    @classmethod
+    def from_torch(cls, layers) -> "MarkerNet":
+        """The trained weights of `torch_layers`' module, as float32 arrays."""
+        linear = [layer for layer in layers if hasattr(layer, "weight")]
+        return cls(tuple(layer.weight.detach().numpy().copy() for layer in linear),
+                   tuple(layer.bias.detach().numpy().copy() for layer in linear))
+
+
+def torch_layers(n_inputs: int, n_outputs: int, hidden: tuple[int, ...]):
+    """The MLP as a torch module, to train (imports torch)."""
+    from torch import nn
+
+    layers: list[nn.Module] = []
+    width = n_inputs
+    for size in hidden:
+        layers += [nn.Linear(width, size), nn.SiLU()]
+        width = size
+    layers.append(nn.Linear(width, n_outputs))
+    return nn.Sequential(*layers)

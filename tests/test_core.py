@@ -7,7 +7,7 @@ import io
 import numpy as np
 import pytest
 
-from autolabel import Labeller, ModelFileError, TrialError, read_trial, tracking
+from autolabel import LabelOptions, Labeller, ModelFileError, TrialError, read_trial, tracking
 from autolabel.fill import carried, fill_gaps, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
@@ -207,18 +207,9 @@ def test_fragments_below_the_confidence_floor_stay_unlabelled(model, running):
     _, report = model.label(capture)
     confidences = sorted(f["confidence"] for f in report["fragments"])
     floor = confidences[len(confidences) // 4]
-    strict = Labeller.load(_saved(model))
-    strict.min_confidence = floor
-    _, strict_report = strict.label(capture)
+    _, strict_report = model.label(capture, options=LabelOptions(min_confidence=floor))
     assert all(f["confidence"] >= floor for f in strict_report["fragments"])
     assert len(strict_report["fragments"]) < len(report["fragments"])
-
-
-def _saved(model) -> io.BytesIO:
-    buffer = io.BytesIO()
-    model.save(buffer)
-    buffer.seek(0)
-    return buffer
 
 
 def test_a_swap_of_neighbouring_markers_is_repaired(model, running):

@@ -1,38 +1,39 @@
 """Request and response bodies of model versions and training."""
 from __future__ import annotations
 
+import dataclasses
+import typing
 from datetime import datetime
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from autolabel.params import TrainingParams
 from service.schemas import Out, Text
 
 TrialId = Annotated[int, Field(ge=1, le=2**31 - 1)]
 
 
-class TrainParams(BaseModel):
-    """Parameters of `autolabel.Labeller`; each left out takes the library's default."""
+def parameter_schema(spec: type, name: str, doc: str, skip: frozenset[str] = frozenset()) -> type[BaseModel]:
+    """A request body of the parameters declared in `spec` (autolabel.params), each optional
+    (left out: the declared default) and bounded as declared."""
+    fields: dict[str, Any] = {}
+    hints = typing.get_type_hints(spec)
+    for f in dataclasses.fields(spec):
+        if f.name in skip:
+            continue
+        help, bounds, length = f.metadata["help"], f.metadata["bounds"], f.metadata["length"]
+        if length:  # a tuple of integers
+            kind: Any = list[Annotated[int, Field(**bounds)]]
+            field = Field(None, min_length=length[0], max_length=length[1], description=help)
+        else:
+            kind, field = hints[f.name], Field(None, description=help, **bounds)
+        fields[f.name] = (kind | None, field)
+    return create_model(name, __config__=ConfigDict(extra="forbid"), __doc__=doc, **fields)
 
-    model_config = ConfigDict(extra="forbid")
 
-    grid: list[Annotated[int, Field(ge=1, le=16)]] | None = Field(
-        None, min_length=3, max_length=3, description="sensors along the box's x, y, z")
-    hidden: list[Annotated[int, Field(ge=1, le=4096)]] | None = Field(None, min_length=1, max_length=8)
-    epochs: int | None = Field(None, ge=1, le=10_000)
-    batch_size: int | None = Field(None, ge=1, le=65_536)
-    learning_rate: float | None = Field(None, gt=0, le=1)
-    heading_jitter: float | None = Field(None, ge=0, le=180)
-    scale_jitter: float | None = Field(None, ge=0, lt=1)
-    noise: float | None = Field(None, ge=0, le=100)
-    hide_fraction: float | None = Field(None, ge=0, lt=1)
-    ghost_rate: float | None = Field(None, ge=0, le=10)
-    box_quantile: float | None = Field(None, ge=0, lt=0.5)
-    max_acceleration: float | None = Field(None, gt=0, le=1e6)
-    reach: float | None = Field(None, gt=0, le=1e5)
-    reject_cost: float | None = Field(None, gt=0, le=100)
-    max_gap: float | None = Field(None, ge=0, le=60)
-    seed: int | None = Field(None, ge=0, le=2**31 - 1)
+TrainParams = parameter_schema(TrainingParams, "TrainParams", "Training parameters of `autolabel.Labeller`; "
+                               "each left out takes the library's default.", frozenset({"markers", "vertical"}))
 
 
 class TrainRequest(BaseModel):
