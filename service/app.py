@@ -1,20 +1,22 @@
 """The FastAPI application: every resource under `/api/v1`, errors as problem details."""
 from __future__ import annotations
 
+import shutil
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from datetime import timedelta
+from pathlib import Path
 
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
-from sqlalchemy import text
-from sqlalchemy.exc import DBAPIError
+from sqlalchemy import make_url, text
+from sqlalchemy.exc import SQLAlchemyError
 
 from service.auth.router import router as keys
-from service.db import Database
-from service.errors import document_problems, install_handlers
+from service.db import Database, Timeouts, unavailable
+from service.errors import answer, document_problems, install_handlers
 from service.jobs import workers
 from service.jobs.router import router as jobs
 from service.markersets.router import router as marker_sets
@@ -22,6 +24,7 @@ from service.metrics import router as metrics
 from service.registry.router import aliases
 from service.registry.router import router as models
 from service.schedules.router import router as schedules
+from service.schedules.service import BadSchedule
 from service.sessions.router import router as sessions
 from service.settings import Settings
 from service.trials.router import router as trials
@@ -30,34 +33,63 @@ from service.uploads import BodyLimit
 
 
 class Health(BaseModel):
-    """Whether the database answers, and how many workers were seen recently."""
+    """Whether the database takes a write, free disk space, and how many workers were seen
+    recently; `problem` says what is wrong when it is unavailable."""
 
     status: str
     database: bool
     workers: int
+    free_disk_bytes: int | None = None
+    """Free space on the SQLite database's disk (None on PostgreSQL, whose disk is the server's)."""
+    problem: str | None = None
 
 
 health = APIRouter(tags=["health"])
 
+WRITE_CHECK = text("UPDATE alembic_version SET version_num = version_num")
+"""A write that changes nothing: it needs the write lock (SQLite) and a server that commits."""
+
+
+def _free_disk_bytes(url: str) -> int | None:
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+        return None
+    return shutil.disk_usage(Path(parsed.database).resolve().parent).free
+
 
 @health.get("/health", response_model=Health, responses={503: {"model": Health}})
 def get_health(request: Request):
-    """Health, without auth: 200 when the database answers, else 503."""
+    """Health, without auth: 200 when the database commits a write within the health timeout
+    and its disk has the free space the settings ask for, else 503."""
     settings: Settings = request.app.state.settings
+    free = _free_disk_bytes(settings.database_url)
     try:
-        with request.app.state.db.transaction() as session:
-            session.execute(text("SELECT 1"))
+        with request.app.state.health_db.transaction() as session:
+            session.execute(WRITE_CHECK)
             seen = workers.count_recent(session, timedelta(seconds=3 * settings.heartbeat_seconds))
-    except DBAPIError:
-        return JSONResponse(Health(status="unavailable", database=False, workers=0).model_dump(),
-                            status_code=503)
-    return Health(status="ok", database=True, workers=seen)
+    except SQLAlchemyError as error:
+        if not unavailable(error):
+            raise
+        return _unavailable(False, free, f"database: {getattr(error, 'orig', None) or error}",
+                            settings)
+    if free is not None and free < settings.min_free_disk_bytes:
+        return _unavailable(True, free, f"disk: {free} bytes free, fewer than the "
+                                        f"{settings.min_free_disk_bytes} needed", settings)
+    return Health(status="ok", database=True, workers=seen, free_disk_bytes=free)
+
+
+def _unavailable(database: bool, free: int | None, problem: str, settings: Settings):
+    body = Health(status="unavailable", database=database, workers=0, free_disk_bytes=free,
+                  problem=problem)
+    return JSONResponse(body.model_dump(), status_code=503,
+                        headers={"Retry-After": str(settings.database_retry_after_seconds)})
 
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     yield
     app.state.db.dispose()
+    app.state.health_db.dispose()
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -73,8 +105,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                     "`Authorization: Bearer <key>` (`autolabel keys create`).",
     )
     app.state.settings = settings
-    app.state.db = Database(settings.database_url, settings.sqlite_busy_timeout_seconds)
-    install_handlers(app)
+    app.state.db = Database.of(settings)
+    within = settings.health_timeout_seconds
+    app.state.health_db = Database(settings.database_url,
+                                   Timeouts(lock=within, connect=within, pool=within, statement=within))
+    install_handlers(app, settings.database_retry_after_seconds)
+    answer(app, BadSchedule, 422, "invalid-schedule")
     for router in (health, marker_sets, trials, models, aliases, sessions, jobs, schedules, keys):
         app.include_router(router, prefix="/api/v1")
     app.include_router(metrics)

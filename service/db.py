@@ -1,18 +1,26 @@
 """Database plumbing: the declarative base, engines for SQLite and PostgreSQL, and migrations."""
 from __future__ import annotations
 
+import math
 import uuid
 from collections.abc import Iterator
 from contextlib import AbstractContextManager, contextmanager
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import psycopg
 from sqlalchemy import JSON, CheckConstraint, DateTime, Engine, MetaData, create_engine, event, make_url, text
 from sqlalchemy.dialects.postgresql import JSONB
+from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.sql.elements import TextClause
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
 from sqlalchemy.types import TypeDecorator
+
+if TYPE_CHECKING:
+    from service.settings import Settings
 
 MIGRATIONS = Path(__file__).resolve().parent.parent / "migrations"
 
@@ -85,6 +93,79 @@ def load_models() -> MetaData:
     return Base.metadata
 
 
+@dataclass(frozen=True)
+class Timeouts:
+    """How long, in seconds, the database may keep a caller waiting before an error.
+
+    `lock`: SQLite's wait for another writer. `connect`: opening a PostgreSQL connection.
+    `pool`: waiting for a free pooled connection. `statement`: one PostgreSQL statement (server
+    side); a server that has not answered `REPLY_MARGIN` seconds later is taken for gone and its
+    connection closed. None leaves statements unbounded (migrations).
+    """
+
+    lock: float = 30.0
+    connect: float = 5.0
+    pool: float = 10.0
+    statement: float | None = 30.0
+
+    @classmethod
+    def of(cls, settings: Settings) -> Timeouts:
+        """The timeouts the settings give."""
+        return cls(lock=settings.sqlite_busy_timeout_seconds,
+                   connect=settings.database_connect_timeout_seconds,
+                   pool=settings.database_pool_timeout_seconds,
+                   statement=settings.database_statement_timeout_seconds)
+
+
+REPLY_MARGIN = 2.0
+"""Seconds past the statement timeout after which a silent PostgreSQL server counts as gone."""
+
+SQLITE_UNAVAILABLE = {5, 6, 7, 10, 13, 14}
+"""SQLite result codes that mean the database cannot serve now, not a bug: BUSY, LOCKED, NOMEM,
+IOERR, FULL, CANTOPEN."""
+
+
+def unavailable(error: BaseException) -> bool:
+    """Whether `error` means the database is down, stuck, locked or full (worth a retry later),
+    rather than a bug: no pooled connection in time, or an operational error of the server
+    (SQLite: one of `SQLITE_UNAVAILABLE`)."""
+    if isinstance(error, PoolTimeout):
+        return True
+    if not isinstance(error, OperationalError):
+        return False
+    code = getattr(error.orig, "sqlite_errorcode", None)
+    return code is None or code & 0xFF in SQLITE_UNAVAILABLE
+
+
+class _BoundedConnection(psycopg.Connection):
+    """A psycopg connection that gives up on a server that does not answer in time: the
+    connection is closed, so that the pool drops it, and `OperationalError` raised."""
+
+    reply_timeout: float | None = None
+
+    def wait(self, gen, *args, timeout=None, **kwargs):
+        try:
+            return super().wait(gen, *args, timeout=timeout or self.reply_timeout, **kwargs)
+        except psycopg.errors._WaitTimeout:  # psycopg's own, raised only for `timeout`
+            self.pgconn.finish()
+            raise psycopg.OperationalError(
+                f"the database server did not answer within {self.reply_timeout:g} s") from None
+
+
+def _postgresql_connect(timeouts: Timeouts):
+    def connect(_dialect: Any, _record: Any, cargs: tuple, cparams: dict[str, Any]):
+        cparams["connect_timeout"] = max(2, math.ceil(timeouts.connect))  # libpq's minimum
+        if timeouts.statement is not None:
+            limit = f"-c statement_timeout={round(timeouts.statement * 1000)}"
+            cparams["options"] = f"{cparams.get('options', '')} {limit}".strip()
+        connection = _BoundedConnection.connect(*cargs, **cparams)
+        if timeouts.statement is not None:
+            connection.reply_timeout = timeouts.statement + REPLY_MARGIN
+        return connection
+
+    return connect
+
+
 def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
     # Let SQLAlchemy emit BEGIN itself (see _sqlite_begin) instead of pysqlite's implicit one.
     dbapi_connection.isolation_level = None
@@ -95,19 +176,25 @@ def _sqlite_connect(dbapi_connection: Any, _record: Any) -> None:
 
 
 def _sqlite_begin(connection: Any) -> None:
-    # Take the write lock at BEGIN: transactions queue on the busy timeout instead of failing
-    # when a reader later wants to write, and a claim sees no other claim half-done.
-    connection.exec_driver_sql("BEGIN IMMEDIATE")
+    # A write transaction takes the write lock at BEGIN: transactions queue on the busy timeout
+    # instead of failing when a reader later wants to write, and a claim sees no other claim
+    # half-done. A read transaction takes no lock (WAL: it reads a snapshot) and may not write.
+    read_only = connection.get_execution_options().get("read_only", False)
+    connection.exec_driver_sql(f"PRAGMA query_only = {int(read_only)}")
+    connection.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
 
 
-def create_db_engine(url: str, sqlite_busy_timeout: float = 30.0) -> Engine:
-    """An engine for `url`; SQLite gets WAL, foreign keys, a busy timeout and BEGIN IMMEDIATE."""
+def create_db_engine(url: str, timeouts: Timeouts = Timeouts(statement=None)) -> Engine:
+    """An engine for `url` whose waits are bounded by `timeouts`. SQLite gets WAL, foreign keys,
+    the busy timeout and BEGIN IMMEDIATE for writes (BEGIN for reads, see `Database.read`)."""
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(parsed, pool_pre_ping=True)
+        engine = create_engine(parsed, pool_pre_ping=True, pool_timeout=timeouts.pool)
+        event.listen(engine, "do_connect", _postgresql_connect(timeouts))
+        return engine
     if parsed.database and parsed.database != ":memory:":
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-    engine = create_engine(parsed, connect_args={"timeout": sqlite_busy_timeout})
+    engine = create_engine(parsed, connect_args={"timeout": timeouts.lock}, pool_timeout=timeouts.pool)
     event.listen(engine, "connect", _sqlite_connect)
     event.listen(engine, "begin", _sqlite_begin)
     return engine
@@ -120,16 +207,28 @@ def with_search_path(url: str, schema: str) -> str:
 
 
 class Database:
-    """An engine and its session factory."""
+    """An engine and its session factories: for transactions that write, and for reads."""
 
-    def __init__(self, url: str, sqlite_busy_timeout: float = 30.0):
+    def __init__(self, url: str, timeouts: Timeouts = Timeouts()):
         self.url = url
-        self.engine = create_db_engine(url, sqlite_busy_timeout)
+        self.engine = create_db_engine(url, timeouts)
         self.sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self.readers = sessionmaker(self.engine.execution_options(read_only=True),
+                                    expire_on_commit=False)
+
+    @classmethod
+    def of(cls, settings: Settings) -> Database:
+        """The database of the settings, with their timeouts."""
+        return cls(settings.database_url, Timeouts.of(settings))
 
     def transaction(self) -> AbstractContextManager[Session]:
         """A session in a transaction that commits on exit, or rolls back on an exception."""
         return self.sessions.begin()
+
+    def read(self) -> AbstractContextManager[Session]:
+        """A session in a transaction that only reads: on SQLite it takes no lock, so reads
+        never wait for writers or for each other (a write in it fails)."""
+        return self.readers.begin()
 
     def dispose(self) -> None:
         """Close all pooled connections."""

@@ -1,7 +1,9 @@
 """Typed dependencies: the request's transaction, the caller's key and role, path ids as rows.
 
 "Services flush; the boundary commits": `DbSession` is one transaction per request, committed
-when the handler returns (before the response is sent) and rolled back if it raises.
+when the handler returns (before the response is sent) and rolled back if it raises. A GET or
+HEAD request gets a read transaction, which waits for no writer; the key is checked in a read
+transaction of its own, so that a bad key is refused without waiting for the write lock.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from service.jobs.models import Job
 from service.markersets.models import MarkerSet
 from service.registry.models import ModelVersion
 from service.sessions.models import Capture, CaptureSession
+from service.settings import Settings
 
 
 Id = Annotated[int, Path(ge=1, le=2**31 - 1, description="id of the resource")]
@@ -29,23 +32,35 @@ Limit = Annotated[int, Query(ge=1, le=500, description="items per page")]
 Offset = Annotated[int, Query(ge=0, le=2**31 - 1, description="items to skip")]
 
 
+READS = ("GET", "HEAD")
+
+
 def _session(request: Request) -> Iterator[Session]:
-    with request.app.state.db.transaction() as session:
+    db = request.app.state.db
+    with db.read() if request.method in READS else db.transaction() as session:
         yield session
 
 
 DbSession = Annotated[Session, Depends(_session, scope="function")]
 
+
+def _settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+AppSettings = Annotated[Settings, Depends(_settings)]
+
 _bearer = HTTPBearer(auto_error=False, description="an API key from `autolabel keys create`")
 
 
-def _current_key(session: DbSession,
+def _current_key(request: Request,
                  credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> ApiKey:
     challenge = {"WWW-Authenticate": "Bearer"}
     if credentials is None:
         raise Problem(401, "send an API key as `Authorization: Bearer <key>`",
                       kind="unauthenticated", headers=challenge)
-    key = keys.authenticate(session, credentials.credentials)
+    with request.app.state.db.read() as session:
+        key = keys.authenticate(session, credentials.credentials)
     if key is None:
         raise Problem(401, "unknown or revoked API key", kind="unauthenticated", headers=challenge)
     return key

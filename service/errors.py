@@ -9,7 +9,10 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import SQLAlchemyError
 from starlette.exceptions import HTTPException
+
+from service.db import unavailable
 
 log = logging.getLogger("autolabel.api")
 
@@ -44,6 +47,7 @@ _MEANINGS = {
     409: "conflicts with the resource's state",
     413: "the upload is over the size limit",
     422: "invalid request, or a file that cannot be used",
+    503: "the database is unavailable for now: retry after `Retry-After` seconds",
 }
 
 
@@ -84,8 +88,19 @@ def problem_response(request: Request, status: int, detail: str, *, kind: str | 
                         media_type=PROBLEM_JSON, headers=headers)
 
 
-def install_handlers(app: FastAPI) -> None:
-    """Answer every error of `app` with problem details."""
+def answer(app: FastAPI, error_type: type[Exception], status: int, kind: str) -> None:
+    """Answer a domain error of `app` with a problem of `status` and `kind`, its message as
+    the detail."""
+
+    async def on_error(request: Request, error: Exception):
+        return problem_response(request, status, str(error), kind=kind)
+
+    app.add_exception_handler(error_type, on_error)
+
+
+def install_handlers(app: FastAPI, retry_after_seconds: int) -> None:
+    """Answer every error of `app` with problem details; an unavailable database (down,
+    stuck, locked or full) with 503 and `Retry-After`."""
 
     @app.exception_handler(Problem)
     async def on_problem(request: Request, error: Problem):
@@ -104,6 +119,17 @@ def install_handlers(app: FastAPI) -> None:
         where = ", ".join(".".join(map(str, e["location"])) for e in errors)
         return problem_response(request, 422, f"invalid request: {where}", kind="invalid-request",
                                 errors=errors)
+
+    @app.exception_handler(SQLAlchemyError)
+    async def on_database(request: Request, error: SQLAlchemyError):
+        if not unavailable(error):
+            return await on_bug(request, error)
+        log.warning("%s %s: database unavailable: %s", request.method, request.url.path,
+                    getattr(error, "orig", None) or error)
+        return problem_response(request, 503, "the database is unavailable (down, busy or out of "
+                                f"space): try again in {retry_after_seconds} s",
+                                kind="database-unavailable",
+                                headers={"Retry-After": str(retry_after_seconds)})
 
     @app.exception_handler(Exception)
     async def on_bug(request: Request, error: Exception):

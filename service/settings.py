@@ -13,6 +13,21 @@ class Settings(BaseSettings):
     """SQLAlchemy URL; production uses `postgresql+psycopg://user:pass@host/db`."""
     sqlite_busy_timeout_seconds: float = 30.0
     """How long SQLite waits for another writer before giving up."""
+    database_connect_timeout_seconds: float = 5.0
+    """How long opening a PostgreSQL connection may take."""
+    database_pool_timeout_seconds: float = 10.0
+    """How long a request or job waits for a free pooled connection."""
+    database_statement_timeout_seconds: float = 30.0
+    """Longest PostgreSQL statement; a server that does not answer for a few seconds more
+    counts as gone (its connection is closed)."""
+    database_retry_after_seconds: int = 5
+    """`Retry-After` of the 503 answered while the database is unavailable."""
+    health_timeout_seconds: float = 2.0
+    """How long the health check waits for the database (lock, connection, statement)."""
+    min_free_disk_bytes: int = 1024 * 1024 * 1024
+    """Health answers 503 when the SQLite database's disk has less free space than this."""
+    schedule_min_interval_seconds: float = 3600.0
+    """Shortest interval between two fire times of a schedule (422 below it)."""
 
     host: str = "127.0.0.1"
     port: int = 8000

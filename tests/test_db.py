@@ -15,6 +15,7 @@ from service.blobs.models import BlobChunk
 from service.db import (
     Database,
     NotMigrated,
+    Timeouts,
     current_revision,
     downgrade,
     head_revision,
@@ -48,7 +49,7 @@ def test_downgrade_and_upgrade_again(database_url):
 
 def test_sqlite_file_folder_is_created_with_wal_foreign_keys_and_busy_timeout(tmp_path):
     path = tmp_path / "new" / "folder" / "autolabel.db"
-    db = Database(f"sqlite:///{path}", sqlite_busy_timeout=2.5)
+    db = Database(f"sqlite:///{path}", Timeouts(lock=2.5))
     try:
         with db.engine.connect() as connection:
             assert connection.exec_driver_sql("PRAGMA journal_mode").scalar() == "wal"
@@ -59,16 +60,22 @@ def test_sqlite_file_folder_is_created_with_wal_foreign_keys_and_busy_timeout(tm
         db.dispose()
 
 
-def test_sqlite_transactions_take_the_write_lock_at_begin(tmp_path):
-    """BEGIN IMMEDIATE: a second transaction waits at its start, even one that only reads."""
+def test_sqlite_writes_take_the_write_lock_at_begin_and_reads_none(tmp_path):
+    """BEGIN IMMEDIATE: a second write transaction waits at its start, even before it writes;
+    a read transaction reads while another one writes, and may not write itself."""
     url = f"sqlite:///{tmp_path / 'autolabel.db'}"
     upgrade(url)
-    first, second = Database(url), Database(url, sqlite_busy_timeout=0.2)
+    first, second = Database(url), Database(url, Timeouts(lock=0.2))
     try:
         with first.transaction() as session:
-            session.execute(select(Job.id)).all()
+            session.add(Job(kind="noop"))
+            session.flush()
             with pytest.raises(OperationalError, match="locked"), second.transaction() as other:
                 other.execute(select(Job.id)).all()
+            with second.read() as reader:
+                assert reader.execute(select(Job.id)).all() == []  # the snapshot before
+        with pytest.raises(OperationalError, match="readonly"), second.read() as reader:
+            reader.add(Job(kind="noop"))
     finally:
         first.dispose()
         second.dispose()

@@ -120,7 +120,8 @@ def test_a_fire_time_runs_once_with_three_workers(database_url, db, worker_pool,
         assert sorted(j.payload["capture_id"] for j in labels_made) == pending
         assert {j.payload["model_version_id"] for j in labels_made} == {version.id}
         assert session.get(Capture, later).job_id is None, "labelled before the next run"
-        assert schedules.summary(session, schedule_run) | {"seconds": None} == {
+        summary = schedules.summaries(session, [schedule_run])[schedule_run.id]
+        assert summary | {"seconds": None} == {
             "labelled": 2, "failed": 0, "waiting": 0, "seconds": None}
-        assert schedules.summary(session, schedule_run)["seconds"] > 0
+        assert summary["seconds"] > 0
     assert pool.stop() == 0

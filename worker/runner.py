@@ -2,18 +2,21 @@
 from __future__ import annotations
 
 import logging
+import math
 import os
 import secrets
 import socket
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
-from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import SQLAlchemyError
 
 from autolabel.trial import TrialError
-from service.db import Database, utcnow
+from service.db import Database, unavailable, utcnow
 from service.jobs import workers
 from service.jobs.queue import Lease, LeaseLost, Queue
 from service.logs import job_context
@@ -24,7 +27,12 @@ from worker.handlers import Handler, JobContext, JobError
 log = logging.getLogger("autolabel.worker")
 
 PROGRESS_INTERVAL = 0.5
-"""Seconds between progress writes; calls in between only check whether the job must stop."""
+"""Seconds between progress writes (each also checks the lease, so it notices a cancellation);
+calls in between check whether the heartbeat found the lease lost."""
+RECONNECT_MAX_SECONDS = 30.0
+"""Longest wait between two tries while the database is unavailable (the wait doubles)."""
+
+T = TypeVar("T")
 
 
 class Released(Exception):
@@ -45,7 +53,7 @@ class Worker:
         self.settings = settings
         self.handlers = handlers
         self.parent_pid = parent_pid
-        self.db = Database(settings.database_url, settings.sqlite_busy_timeout_seconds)
+        self.db = Database.of(settings)
         self.queue = Queue(
             self.db,
             lease_seconds=settings.lease_seconds,
@@ -62,12 +70,13 @@ class Worker:
         self._stopping.set()
 
     def run(self) -> None:
-        """Claim and run jobs until stopped."""
-        workers.register(self.db, self.name)
+        """Claim and run jobs until stopped; while the database is unavailable, try again
+        with a doubling wait."""
+        self._written(lambda: workers.register(self.db, self.name), within=math.inf)
         log.info("worker %s started", self.name)
         heartbeat = threading.Thread(target=self._heartbeat, name="heartbeat", daemon=True)
         heartbeat.start()
-        next_chores = 0.0
+        next_chores, pause = 0.0, self.settings.poll_seconds
         try:
             while not self._stopping.is_set():
                 if self.parent_pid is not None and os.getppid() != self.parent_pid:
@@ -79,9 +88,13 @@ class Worker:
                         self._enqueue_due_schedules()
                         next_chores = time.monotonic() + self.settings.heartbeat_seconds
                     lease = self.queue.claim(self.name, list(self.handlers))
-                except DBAPIError as error:
-                    log.warning("worker %s: database error: %s", self.name, error.orig)
-                    lease = None
+                    pause = self.settings.poll_seconds
+                except SQLAlchemyError as error:
+                    log.warning("worker %s: database error, next try in %.1fs: %s", self.name,
+                                pause, getattr(error, "orig", None) or error)
+                    self._stopping.wait(pause)
+                    pause = min(2 * pause, RECONNECT_MAX_SECONDS)
+                    continue
                 if lease is None:
                     self._stopping.wait(self.settings.poll_seconds)
                 else:
@@ -89,7 +102,10 @@ class Worker:
         finally:
             self._finished.set()
             heartbeat.join()
-            workers.stopped(self.db, self.name)
+            try:
+                workers.stopped(self.db, self.name)
+            except SQLAlchemyError as error:
+                log.warning("worker %s: could not record its stop: %s", self.name, error)
             self.db.dispose()
             log.info("worker %s stopped", self.name)
 
@@ -115,25 +131,53 @@ class Worker:
         context = JobContext(lease, self.db, self._progress(running))
         try:
             try:
-                self.queue.complete(lease, self.handlers[lease.kind](context))
-                log.info("%s: succeeded in %.2fs", job, time.monotonic() - started)
+                result = self.handlers[lease.kind](context)
             except LeaseLost:
                 raise
             except Released:
-                self.queue.release(lease)
+                self._written(lambda: self.queue.release(lease))
                 log.info("%s: released (worker stopping)", job)
+                return
             except (TrialError, JobError) as error:
-                self.queue.fail(lease, str(error), permanent=True)
+                self._written(lambda: self.queue.fail(lease, str(error), permanent=True))
                 log.warning("%s: failed, not retried: %s", job, error)
+                return
             except Exception as error:
-                state = self.queue.fail(lease, f"{type(error).__name__}: {error}")
+                if unavailable(error):  # not the job's fault: it goes back as it was
+                    self._written(lambda: self.queue.release(lease))
+                    log.warning("%s: released, the database is unavailable: %s", job, error)
+                    return
+                state = self._written(lambda: self.queue.fail(lease, f"{type(error).__name__}: {error}"))
                 log.warning("%s: attempt %d: %s: %s -> %s", job, lease.attempt,
                             type(error).__name__, error, state)
                 log.debug("%s", traceback.format_exc())
+                return
+            self._written(lambda: self.queue.complete(lease, result))
+            log.info("%s: succeeded in %.2fs", job, time.monotonic() - started)
         except LeaseLost:
             log.warning("%s: lease lost (cancelled or expired); nothing written", job)
+        except SQLAlchemyError as error:
+            log.error("%s: outcome not recorded (%s); the job runs again once its lease expires",
+                      job, getattr(error, "orig", None) or error)
         finally:
             self._running = None
+
+    def _written(self, write: Callable[[], T], within: float | None = None) -> T:
+        """`write()`, tried again with a doubling wait while the database is unavailable, for
+        up to `within` seconds (default: one lease, after which the job is queued again anyway)."""
+        within = self.settings.lease_seconds if within is None else within
+        deadline = time.monotonic() + within
+        pause = self.settings.poll_seconds
+        while True:
+            try:
+                return write()
+            except SQLAlchemyError as error:
+                if not unavailable(error) or time.monotonic() + pause > deadline:
+                    raise
+                log.warning("worker %s: database unavailable, next try in %.1fs: %s", self.name,
+                            pause, getattr(error, "orig", None) or error)
+                time.sleep(pause)
+                pause = min(2 * pause, RECONNECT_MAX_SECONDS)
 
     def _progress(self, running: _Running):
         last_write = time.monotonic()
@@ -146,7 +190,13 @@ class Worker:
                 raise LeaseLost(f"job {running.lease.job_id}: lease lost")
             if time.monotonic() - last_write >= PROGRESS_INTERVAL:
                 last_write = time.monotonic()
-                self.queue.progress(running.lease, fraction, message)
+                try:
+                    self.queue.progress(running.lease, fraction, message)
+                except SQLAlchemyError as error:
+                    if not unavailable(error):
+                        raise
+                    log.warning("job %d: progress not recorded, the database is unavailable: %s",
+                                running.lease.job_id, error)
 
         return report
 
@@ -160,5 +210,5 @@ class Worker:
                 workers.beat(self.db, self.name, running.lease.job_id if running else None)
             except LeaseLost:
                 running.lost.set()
-            except DBAPIError as error:
+            except SQLAlchemyError as error:
                 log.warning("worker %s: heartbeat failed: %s", self.name, error.orig)

@@ -61,7 +61,7 @@ def stream(db: Database, sha256: str) -> Iterator[bytes]:
     slow download holds no lock)."""
     seq = 0
     while True:
-        with db.transaction() as session:
+        with db.read() as session:
             data = session.get(BlobChunk, {"sha256": sha256, "seq": seq})
         if data is None:
             return

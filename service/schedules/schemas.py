@@ -5,7 +5,6 @@ from datetime import datetime
 from typing import Literal
 from zoneinfo import available_timezones
 
-from croniter import croniter
 from pydantic import BaseModel, Field, field_validator
 
 from service.schemas import Out
@@ -14,12 +13,7 @@ Action = Literal["label-pending", "relabel-with-production"]
 
 
 class _Checked(BaseModel):
-    @field_validator("cron", check_fields=False)
-    @classmethod
-    def _cron(cls, value: str | None) -> str | None:
-        if value is not None and not croniter.is_valid(value):
-            raise ValueError(f"{value!r} is not a cron expression (minute hour day month weekday)")
-        return value
+    """Checks the time zone; the service checks the cron (`service.schedules.service.check`)."""
 
     @field_validator("timezone", check_fields=False)
     @classmethod
