@@ -54,7 +54,7 @@ def test_evaluate_prints_a_table_per_trial_and_overall(data):
     assert result.returncode == 0, result.stderr
     labelling, gap_filling = result.stdout.strip().split("\n\n")
     lines = labelling.splitlines()
-    assert lines[0].split() == ["trial", "samples", "correct", "wrong", "missing", "ends"]
+    assert lines[0].split() == ["trial", "samples", "correct", "wrong", "missing", "ends", "review", "flagged", "w<=m"]
     assert "Run_3.trc" in lines[1] and lines[-2].startswith("overall")
     assert 0 <= float(lines[-2].split()[2].rstrip("%")) <= 100
     rows = [line.split() for line in gap_filling.splitlines()[1:]]

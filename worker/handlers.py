@@ -19,7 +19,7 @@ from typing import Any
 from sqlalchemy import select
 
 from autolabel import Labeller, read_trial, trial_bytes
-from autolabel.simulate import evaluate, overall
+from autolabel.evaluation import by_subject, leave_one_subject_out
 from service.blobs import service as blobs
 from service.db import Database
 from service.jobs.queue import Lease, Save
@@ -87,8 +87,7 @@ def train(context: JobContext) -> Save:
     subjects = sorted({trial.subject for trial in trials})
     fits = len(subjects) + 1 if payload.get("cross_validate") and len(subjects) > 1 else 1
     if fits > 1:
-        validation = cross_validate(params, trials, subjects,
-                                    _span(context.progress, 0, (fits - 1) / fits))
+        validation = cross_validate(params, trials, _span(context.progress, 0, (fits - 1) / fits))
     else:
         reason = "one subject: none to hold out" if len(subjects) == 1 else "not requested"
         validation = {"possible": False, "reason": reason}
@@ -118,21 +117,12 @@ CV_CAPTURES = {"heading": None, "occlusion_rate": 0.5, "ghost_rate": 0.5}
 """How cross-validation simulates captures: any heading, occlusions, ghosts; shuffled."""
 
 
-def cross_validate(params: dict[str, Any], trials: list, subjects: list[str],
-                   progress: Callable[[float, str], None]) -> dict[str, Any]:
-    """Leave one subject out: train on the others, label simulated captures of that subject's
-    trials and score them (as `autolabel evaluate` does); per subject and overall."""
-    scores, every = {}, []
-    for i, subject in enumerate(subjects):
-        rest = [trial for trial in trials if trial.subject != subject]
-        held_out = [trial for trial in trials if trial.subject == subject]
-        step = _span(progress, i / len(subjects), (i + 1) / len(subjects))
-        model = Labeller(**params).fit(rest, progress=lambda f, m: step(f, f"without {subject}: {m}"))
-        results = evaluate(model, held_out, **CV_CAPTURES)
-        scores[subject] = {k: v for k, v in overall(results).items() if k != "trial"}
-        every += results
-    total = {k: v for k, v in overall(every).items() if k != "trial"}
-    return {"possible": True, "captures": CV_CAPTURES, "subjects": scores, "overall": total}
+def cross_validate(params: dict[str, Any], trials: list, progress: Callable[[float, str], None]) -> dict[str, Any]:
+    """Leave one subject out (`autolabel.evaluation`, as `autolabel evaluate --loso` does): per
+    held-out subject, the worst one and overall."""
+    scores = leave_one_subject_out(by_subject(trials), params, {"captures": CV_CAPTURES}, progress=progress)["captures"]
+    return {"possible": True, "captures": CV_CAPTURES, "subjects": {row["subject"]: row for row in scores.rows},
+            "worst": scores.worst["subject"], "overall": scores.total}
 
 
 def _span(progress: Callable[[float, str], None], start: float, stop: float):
