@@ -231,7 +231,7 @@ def test_a_sessions_queries_do_not_grow_with_its_captures(counted_server, walkin
         secret = create_key(session, "test", "admin")[1]
     client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {secret}"}, timeout=60)
     ms = marker_set(client, read_trial(walking).labels)
-    counts = {}
+    counts, selects = {}, {}
     for n in (1, 10):
         lab_session = nightly_session(client, ms["id"], [upload(walking, f"{i}.c3d") for i in range(n)])
         for capture in lab_session["captures"]:
@@ -239,9 +239,11 @@ def test_a_sessions_queries_do_not_grow_with_its_captures(counted_server, walkin
         statements.clear()
         shown = client.get(f"/sessions/{lab_session['id']}")
         counts[n] = len(statements)
+        selects[n] = sum(statement.lstrip().upper().startswith("SELECT") for statement in statements)
         assert shown.status_code == 200
         assert [c["result"]["version"] for c in shown.json()["captures"]] == [1] * n
         assert {c["state"] for c in shown.json()["captures"]} == {"queued"}
     client.close()
-    print(f"SQL statements per GET /sessions/{{id}} ({db.engine.dialect.name}): {counts}")
+    print(f"SQL statements per GET /sessions/{{id}} ({db.engine.dialect.name}), by captures: "
+          f"{counts}, of which SELECT: {selects}")
     assert counts[10] == counts[1], counts
