@@ -23,6 +23,7 @@ from service.markersets.router import router as marker_sets
 from service.metrics import router as metrics
 from service.registry.router import aliases
 from service.registry.router import router as models
+from service.registry.service import NoTrials, RegistryError, UnknownVersion
 from service.schedules.router import router as schedules
 from service.schedules.service import BadSchedule
 from service.sessions.router import router as sessions
@@ -111,6 +112,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                    Timeouts(lock=within, connect=within, pool=within, statement=within))
     install_handlers(app, settings.database_retry_after_seconds)
     answer(app, BadSchedule, 422, "invalid-schedule")
+    answer(app, UnknownVersion, 404, "not-found")
+    answer(app, NoTrials, 422, "no-trials")
+    answer(app, RegistryError, 409, "conflict")
     for router in (health, marker_sets, trials, models, aliases, sessions, jobs, schedules, keys):
         app.include_router(router, prefix="/api/v1")
     app.include_router(metrics)

@@ -14,7 +14,6 @@ from fastapi import Depends, Path, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
-from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from service.auth import service as keys
@@ -22,6 +21,7 @@ from service.auth.models import ApiKey
 from service.errors import Problem, not_found
 from service.jobs.models import Job
 from service.markersets.models import MarkerSet
+from service.registry import service as registry
 from service.registry.models import ModelVersion
 from service.sessions.models import Capture, CaptureSession
 from service.settings import Settings
@@ -133,12 +133,7 @@ ApiKeyDep = Annotated[ApiKey, Depends(_api_key)]
 
 def _model_version(marker_set: MarkerSetDep, version: Annotated[int, Path(ge=1, le=2**31 - 1)],
                    session: DbSession) -> ModelVersion:
-    query = select(ModelVersion).where(ModelVersion.marker_set_id == marker_set.id,
-                                       ModelVersion.version == version)
-    found = session.scalars(query).one_or_none()
-    if found is None:
-        raise not_found(f"marker set {marker_set.id}: version", version)
-    return found
+    return registry.get_version(session, marker_set.id, version)
 
 
 ModelVersionDep = Annotated[ModelVersion, Depends(_model_version)]

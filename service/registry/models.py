@@ -5,7 +5,7 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import ForeignKey, String, Text, UniqueConstraint
-from sqlalchemy.orm import Mapped, mapped_column
+from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from service.db import Base, utcnow
 
@@ -40,6 +40,8 @@ class Alias(Base):
     model_version_id: Mapped[int] = mapped_column(ForeignKey("model_versions.id"))
     updated_at: Mapped[datetime] = mapped_column(default=utcnow)
 
+    model_version: Mapped[ModelVersion] = relationship(viewonly=True)
+
 
 class AliasEvent(Base):
     """One move of an alias (append-only): from, to, who, why and when."""
@@ -54,3 +56,7 @@ class AliasEvent(Base):
     actor: Mapped[str] = mapped_column(String(200))
     reason: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[datetime] = mapped_column(default=utcnow, index=True)
+
+    from_model_version: Mapped[ModelVersion | None] = relationship(foreign_keys=[from_version_id],
+                                                                   viewonly=True)
+    to_model_version: Mapped[ModelVersion] = relationship(foreign_keys=[to_version_id], viewonly=True)

@@ -1,16 +1,108 @@
-"""Registry logic: numbering versions, and moving aliases with their history."""
+"""Registry logic: numbering versions, finding them, training new ones, and moving aliases
+with their history. Its errors are answered by the app: `UnknownVersion` 404, `NoTrials` 422,
+`RegistryError` 409."""
 from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import func, select
-from sqlalchemy.orm import Session
+from sqlalchemy import Select, func, select
+from sqlalchemy.orm import Session, joinedload
 
 from service.db import utcnow
+from service.jobs.models import Job
+from service.jobs.queue import enqueue
 from service.markersets.models import MarkerSet
 from service.registry.models import Alias, AliasEvent, ModelVersion
+from service.registry.schemas import AliasEventOut, AliasOut
+from service.trials.models import TrainingTrial
 
 PRODUCTION = "production"
+
+
+class UnknownVersion(LookupError):
+    """A version number that the marker set does not have."""
+
+
+class NoTrials(ValueError):
+    """A training request without trials of the marker set to train on."""
+
+
+class RegistryError(Exception):
+    """A registry change that the state of the versions and aliases does not allow."""
+
+
+def get_version(session: Session, marker_set_id: int, number: int) -> ModelVersion:
+    """The marker set's version `number`."""
+    version = session.scalars(select(ModelVersion).where(
+        ModelVersion.marker_set_id == marker_set_id, ModelVersion.version == number)).one_or_none()
+    if version is None:
+        raise UnknownVersion(f"marker set {marker_set_id}: version {number} does not exist")
+    return version
+
+
+def request_training(session: Session, marker_set: MarkerSet, trial_ids: list[int] | None,
+                     params: dict[str, Any], cross_validate: bool) -> Job:
+    """Enqueue a `train` job on these trials of the marker set (None: all of them)."""
+    stored = set(session.scalars(select(TrainingTrial.id)
+                                 .where(TrainingTrial.marker_set_id == marker_set.id)))
+    chosen = sorted(set(trial_ids)) if trial_ids else sorted(stored)
+    if not chosen:
+        raise NoTrials(f"marker set {marker_set.name!r} has no training trials: upload some first")
+    if unknown := sorted(set(chosen) - stored):
+        raise NoTrials(f"marker set {marker_set.name!r} has no trials {unknown}")
+    payload = {"marker_set_id": marker_set.id, "trial_ids": chosen, "params": params,
+               "cross_validate": cross_validate}
+    return enqueue(session, "train", payload)
+
+
+def versions(marker_set_id: int) -> Select:
+    """The marker set's versions, newest first."""
+    return (select(ModelVersion).where(ModelVersion.marker_set_id == marker_set_id)
+            .order_by(ModelVersion.version.desc()))
+
+
+def alias_names(session: Session, version: ModelVersion) -> list[str]:
+    """The names of the aliases that point at `version`, sorted."""
+    return list(session.scalars(select(Alias.name).where(Alias.model_version_id == version.id)
+                                .order_by(Alias.name)))
+
+
+def aliases_by_version(session: Session, marker_set_id: int) -> dict[int, list[str]]:
+    """Version id -> the sorted names of the marker set's aliases that point at it."""
+    names: dict[int, list[str]] = {}
+    query = select(Alias).where(Alias.marker_set_id == marker_set_id).order_by(Alias.name)
+    for alias in session.scalars(query):
+        names.setdefault(alias.model_version_id, []).append(alias.name)
+    return names
+
+
+def aliases(marker_set_id: int) -> Select:
+    """The marker set's aliases by name, with their versions (read by `alias_out`)."""
+    return (select(Alias).where(Alias.marker_set_id == marker_set_id)
+            .options(joinedload(Alias.model_version)).order_by(Alias.name))
+
+
+def alias_out(alias: Alias) -> AliasOut:
+    return AliasOut(name=alias.name, version=alias.model_version.version,
+                    model_version_id=alias.model_version_id, updated_at=alias.updated_at)
+
+
+def alias_events(marker_set_id: int, alias: str | None = None) -> Select:
+    """Every move of the marker set's aliases (or of one), newest first, with the versions
+    (read by `event_out`) in the same query."""
+    query = select(AliasEvent).where(AliasEvent.marker_set_id == marker_set_id)
+    if alias:
+        query = query.where(AliasEvent.alias == alias)
+    return query.options(joinedload(AliasEvent.from_model_version),
+                         joinedload(AliasEvent.to_model_version)).order_by(AliasEvent.id.desc())
+
+
+def event_out(event: AliasEvent) -> AliasEventOut:
+    came_from = event.from_model_version
+    return AliasEventOut(id=event.id, alias=event.alias,
+                         from_version=came_from.version if came_from else None,
+                         to_version=event.to_model_version.version, actor=event.actor,
+                         reason=event.reason, created_at=event.created_at)
 
 
 def create_version(session: Session, marker_set_id: int, **fields: Any) -> ModelVersion:
@@ -59,10 +151,6 @@ def move_alias(session: Session, version: ModelVersion, alias: str, *, actor: st
     return event
 
 
-class RegistryError(Exception):
-    """A registry change that the state of the versions and aliases does not allow."""
-
-
 def accuracy(version: ModelVersion) -> float | None:
     """The version's cross-validated accuracy (share of correct labels), if it has one."""
     overall = (version.metrics.get("cross_validation") or {}).get("overall") or {}
@@ -104,7 +192,6 @@ def rollback(session: Session, marker_set_id: int, alias: str, *, actor: str,
 
 def archive(session: Session, version: ModelVersion) -> None:
     """Archive a version that no alias points at."""
-    names = session.scalars(select(Alias.name).where(Alias.model_version_id == version.id)).all()
-    if names:
+    if names := alias_names(session, version):
         raise RegistryError(f"version {version.version} is the target of {', '.join(names)}")
     version.archived = True

@@ -18,7 +18,7 @@ from autolabel import read_trial
 from service.blobs import service as blobs
 from service.deps import (CaptureDep, DbSession, KeyFirst, Limit, MarkerSetDep, Offset, Operator,
                           Reader, SessionDep)
-from service.errors import Problem, not_found, problems
+from service.errors import Problem, problems
 from service.pagination import paginate
 from service.registry import service as registry
 from service.schemas import Name, Page, Text
@@ -26,7 +26,6 @@ from service.sessions.models import Capture, CaptureSession
 from service.jobs.models import Job
 from service.markersets.models import MarkerSet
 from service.jobs.schemas import JobOut
-from service.registry.models import ModelVersion
 from service.sessions.schemas import CaptureOut, Relabel, SessionOut, SessionSummaryOut
 from service.sessions.service import (add_capture, capture_out, label_capture, latest_result,
                                       session_out)
@@ -93,10 +92,7 @@ def _version_to_pin(session, marker_set_id: int, number: int | None) -> int | No
             raise Problem(409, f"marker set {marker_set_id} has no production model yet",
                           kind="no-model")
         return None
-    version = session.scalars(select(ModelVersion).where(
-        ModelVersion.marker_set_id == marker_set_id, ModelVersion.version == number)).first()
-    if version is None:
-        raise not_found(f"marker set {marker_set_id}: version", number)
+    version = registry.get_version(session, marker_set_id, number)
     if version.archived:
         raise Problem(409, f"version {number} is archived", kind="conflict")
     return version.id
