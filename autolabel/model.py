@@ -383,7 +383,7 @@ class Labeller(TrainingParams):
             with np.load(file, allow_pickle=False) as npz:
                 arrays = {key: npz[key] for key in npz.files}
             meta = json.loads(str(arrays.pop("meta")))
-        except (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile) as error:
+        except (OSError, EOFError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile) as error:
             if _is_torch_file(file):
                 raise ModelFileError(f"{name}: a model file of format {TORCH_FORMAT} (torch), which this version "
                                      "no longer reads: train the model again (`autolabel train`, or POST "

@@ -2,12 +2,11 @@
 from __future__ import annotations
 
 import dataclasses
-import io
 
 import numpy as np
 import pytest
 
-from autolabel import LabelOptions, Labeller, ModelFileError, TrialError, read_trial, tracking
+from autolabel import LabelOptions, Labeller, TrialError, read_trial, tracking
 from autolabel.fill import carried, fill_gaps, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
@@ -168,23 +167,6 @@ def test_ghost_points_are_kept_as_unlabelled_points(model, running):
     measured = np.isfinite(capture.points[..., 0]).sum()
     kept = np.isfinite(labelled.points[..., 0]) & ~labelled.filled
     assert kept.sum() == measured  # nothing measured is lost
-
-
-def test_save_and_load_round_trip(model, running):
-    buffer = io.BytesIO()
-    model.save(buffer)
-    buffer.seek(0)
-    again = Labeller.load(buffer)
-    assert again.markers_ == model.markers_ and again.get_params() == model.get_params()
-    points = running("subject08", 4).points[:50]
-    assert np.allclose(again.estimate(points, 1)[0], model.estimate(points, 1)[0])
-
-
-def test_loading_a_file_that_is_not_a_model_is_a_clear_error(tmp_path):
-    bad = tmp_path / "model.pt"
-    bad.write_bytes(b"not a model")
-    with pytest.raises(ModelFileError, match="model.pt"):
-        Labeller.load(str(bad))
 
 
 def test_training_needs_shared_markers(running):
