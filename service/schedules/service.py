@@ -54,9 +54,11 @@ def check(cron: str, timezone: str, min_interval: timedelta, now: datetime) -> N
     """Raise `BadSchedule` unless `cron` has five fields, fires after `now` in `timezone`,
     and never fires twice within `min_interval`."""
     fields = cron.split()
-    if len(fields) != len(CRON_FIELDS) or not croniter.is_valid(cron):
+    if len(fields) != len(CRON_FIELDS):
         raise BadSchedule(f"cron {cron!r} has {len(fields)} fields; a schedule has five: "
                           f"{' '.join(CRON_FIELDS)}")
+    if not croniter.is_valid(cron):
+        raise BadSchedule(f"cron {cron!r} is not a cron expression ({' '.join(CRON_FIELDS)})")
     times = [_fire_time(cron, timezone, now, later=True)]
     while len(times) < INTERVAL_HORIZON and times[-1] - times[0] < timedelta(days=400):
         try:
