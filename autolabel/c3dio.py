@@ -190,6 +190,11 @@ def _set_strings(group, key: str, values: list[str], desc: str) -> None:
         )
 
 
+def _fit(text: str, size: int) -> str:
+    """`text` cut to at most `size` bytes of UTF-8 (as `c3d.Writer` encodes it)."""
+    return text.encode()[:size].decode(errors="ignore")
+
+
 class _BlockWriter(c3d.Writer):
     """A `c3d.Writer` that writes a prepared float32 data block.
 
@@ -209,6 +214,9 @@ class _BlockWriter(c3d.Writer):
         """Take the header and every parameter of `reader` (read from `data`), in Intel byte order.
 
         `c3d` upper-cases parameter names; the file's own spelling (PROCESSING:Bodymass) is kept.
+        Groups are numbered from 1, leaving ids for the groups `c3d.Writer` adds (TRIAL); those
+        that C3D cannot name (no name record, a name over 127 bytes) are left out. Parameter
+        names and descriptions are cut to the 127 and 255 bytes that C3D allows.
         """
         spelling = {(group, name.upper()): name for _, _, group, name, _ in _records(data)[1]}
         self._header = copy.deepcopy(reader.header)
@@ -219,17 +227,18 @@ class _BlockWriter(c3d.Writer):
             if events:
                 self._header.encode_events(events)
         self.remove_group("ANALOG")  # the empty one Writer() made
-        for group_id, group in reader.group_listed():
-            new = self.add_group(group_id, group.name, group.desc)
+        named = [(i, g) for i, g in reader.group_listed() if g.name is not None and len(g.name.encode()) <= 127]
+        for new_id, (group_id, group) in enumerate(named[:120], 1):
+            new = self.add_group(new_id, group.name, _fit(group.desc, 255))
             for key, param in group.param_items():
                 new.add_param(
                     key,
-                    desc=param.desc,
+                    desc=_fit(param.desc, 255),
                     bytes_per_element=param.bytes_per_element,
                     dimensions=list(param.dimensions),
                     bytes=_intel_bytes(param, reader.proc_type),
                 )
-                new.get(key).name = spelling.get((group_id, key), key)  # written; the key stays upper
+                new.get(key).name = _fit(spelling.get((group_id, key), key), 127)  # written; the key stays upper
         rate = np.float32(reader.analog_rate)  # consistent with the header (evart.c3d)
         self.analog_group.set("RATE", "Analog samples per second", 4, "<f", rate)
 
@@ -281,5 +290,8 @@ def c3d_bytes(trial: Trial) -> bytes:
     out = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        writer.write(out)
+        try:
+            writer.write(out)
+        except struct.error as error:  # a field of the source's parameters that C3D cannot hold
+            raise TrialError(f"{trial.name}: cannot be written as C3D ({error})") from error
     return out.getvalue()

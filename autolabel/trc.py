@@ -16,10 +16,6 @@ def _cells(line: str) -> list[str]:
     return [cell.strip() for cell in line.split("\t")]
 
 
-def _number(cell: str) -> float:
-    return float(cell) if cell.strip() else np.nan
-
-
 def read_trc(name: str, data: bytes, limits: Limits = Limits()) -> Trial:
     """Markers of a TRC file in mm; blank cells (gaps) become NaN."""
     lines = data.decode("utf-8", errors="replace").splitlines()
@@ -42,7 +38,7 @@ def read_trc(name: str, data: bytes, limits: Limits = Limits()) -> Trial:
     table = np.full((len(rows), width), np.nan)
     for i, row in enumerate(rows):
         cells = row.split("\t", width)[:width]
-        table[i, : len(cells)] = [_number(cell) for cell in cells]
+        table[i, : len(cells)] = [float(cell) if cell.strip() else np.nan for cell in cells]
     return Trial(
         labels=labels,
         points=table[:, 2:].reshape(len(rows), len(labels), 3) * TO_MM[unit],
