@@ -1,6 +1,7 @@
 """Reading and writing trials: C3D and TRC, checked against the real files and against ezc3d."""
 import dataclasses
 import io
+import struct
 import time
 import warnings
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from autolabel.io import read_trial, trial_bytes, write_trial
-from autolabel.trial import Trial, TrialError
+from autolabel.trial import Limits, Trial, TrialError
 
 # ezc3d 1.7.2 misreads these: evart.c3d with 16 analog samples per frame where its header and
 # data hold 17, and the sample_28 files (no ANALOG:RATE) without their 6 analog words per frame,
@@ -304,3 +305,93 @@ def test_missing_file_and_unknown_format(tmp_path):
         read_trial(tmp_path / "absent.c3d")
     with pytest.raises(TrialError, match=r"trial\.csv: unknown format"):
         read_trial("trial.csv", b"1,2,3")
+
+
+def trc_text(labels: list[str], rows: list[str], rate: str = "100") -> bytes:
+    """A TRC file of `labels` (mm) whose rows are given as text."""
+    header = [
+        "PathFileType\t4\t(X/Y/Z)\tx.trc",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"{rate}\t{rate}\t{len(rows)}\t{len(labels)}\tmm\t{rate}\t1\t{len(rows)}",
+        "Frame#\tTime\t" + "\t\t\t".join(labels),
+        "\t\t" + "\t".join(f"X{i}\tY{i}\tZ{i}" for i in range(1, len(labels) + 1)),
+        "",
+    ]
+    return ("\n".join(header + rows) + "\n").encode()
+
+
+def test_a_trc_naming_100000_labels_is_refused_before_its_rows_are_parsed():
+    """Defect 2 of issue 14: 892 KB on disk took 2.6 GB to parse."""
+    import tracemalloc
+
+    data = trc_text([f"M{i}" for i in range(100_000)], [f"{f}\t{f / 100}\t1\t2\t3" for f in range(1, 301)])
+    tracemalloc.start()
+    with pytest.raises(TrialError, match=r"labels\.trc: 100,000 points per frame, more than the limit of 1,000"):
+        read_trial("labels.trc", data)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 20 * len(data)
+
+
+@pytest.mark.parametrize("rate", ["0", "-100", "inf", "nan"])
+def test_trc_rates_that_are_not_positive_and_finite_are_refused(rate):
+    data = trc_text(["A"], ["1\t0\t1\t2\t3", "2\t0.01\t1\t2\t3"], rate=rate)
+    with pytest.raises(TrialError, match=rf"rate\.trc: rate {float(rate)} Hz"):
+        read_trial("rate.trc", data)
+
+
+def test_infinite_coordinates_are_refused_naming_marker_and_frame():
+    data = trc_text(["A", "B"], ["1\t0\t1\t2\t3\t4\t5\t6", "2\t0.01\t1\t2\t3\t4\t-inf\t6"])
+    with pytest.raises(TrialError, match=r"inf\.trc: coordinate -inf of 'B' in frame 2 is not finite"):
+        read_trial("inf.trc", data)
+
+
+def test_a_first_frame_c3d_cannot_hold_is_refused():
+    data = trc_text(["A"], ["-5\t0\t1\t2\t3"])
+    with pytest.raises(TrialError, match=r"frame\.trc: first frame -5"):
+        read_trial("frame.trc", data)
+
+
+def with_rate(data: bytes, rate: float) -> bytes:
+    """A float Intel C3D file with its header and POINT:RATE set to `rate`."""
+    from autolabel.c3dio import _records
+
+    records = _records(data)[1]
+    point = next(-group for _, _, group, name, _ in records if name == "POINT")
+    field = next(f for _, f, group, name, _ in records if (group, name) == (point, "RATE"))
+    out = bytearray(data)
+    struct.pack_into("<f", out, 20, rate)
+    struct.pack_into("<f", out, field + 4 + data[field + 3], rate)
+    return bytes(out)
+
+
+def test_a_c3d_rate_of_inf_is_refused():
+    data = trial_bytes(Trial(["A"], np.ones((3, 1, 3)), rate=100.0, name="x.c3d"), "c3d")
+    assert read_trial("x.c3d", with_rate(data, 200.0)).rate == 200
+    with pytest.raises(TrialError, match=r"inf\.c3d: rate inf Hz"):
+        read_trial("inf.c3d", with_rate(data, float("inf")))
+
+
+def test_a_c3d_of_10000_points_is_refused_by_the_reader_and_by_the_writer():
+    """Defect 3 of issue 14: it labelled for a minute, then failed writing its parameters."""
+    labels = [f"a_rather_long_point_label_{i}" for i in range(10_000)]
+    many = Trial(labels, np.ones((2, 10_000, 3)), rate=100.0, name="many.c3d")
+    with pytest.raises(TrialError, match=r"many\.c3d: the parameters of 10,000 points need \d+ blocks"):
+        trial_bytes(many, "c3d")
+    data = trial_bytes(dataclasses.replace(many, labels=[f"*{i}" for i in range(10_000)]), "c3d")
+    with pytest.raises(TrialError, match=r"many\.c3d: 10,000 points per frame, more than the limit of 1,000"):
+        read_trial("many.c3d", data)
+    assert read_trial("many.c3d", data, limits=Limits(max_points=10_000)).points.shape == (2, 10_000, 3)
+
+
+@pytest.mark.parametrize("name, limits, message", [
+    ("hamner2013-running/subject01/Run_2.trc", Limits(max_frames=546), r"Run_2\.trc: 547 frames, more than the limit of 546"),
+    ("hamner2013-running/subject01/Run_2.trc", Limits(max_points=41), r"Run_2\.trc: 42 points per frame, more than the limit of 41"),
+    ("hamner2013-running/subject01/Run_2.trc", Limits(max_samples=547 * 42 - 1),
+     r"Run_2\.trc: 547 frames of 42 points, more than the limit of 22,973 samples"),
+    ("hamner2013-running/subject01/Run_2.trc", Limits(max_rate=99), r"Run_2\.trc: rate 100\.0 Hz \(expected more than 0 and at most 99\)"),
+    ("c3d-samples/sample_26/Capture0008_Standing.c3d", Limits(max_frames=2399), r"Standing\.c3d: 2,400 frames, more than the limit of 2,399"),
+])
+def test_captures_over_the_limits_are_refused(data, name, limits, message):
+    with pytest.raises(TrialError, match=message):
+        read_trial(data / name, limits=limits)
