@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from autolabel.trial import Limits
+
 
 class Settings(BaseSettings):
     """Configuration with safe defaults: an embedded SQLite file under `./data`."""
@@ -33,6 +35,9 @@ class Settings(BaseSettings):
     port: int = 8000
     max_upload_bytes: int = 512 * 1024 * 1024
     """Largest accepted upload (413 above it)."""
+    capture_limits: Limits = Limits()
+    """The largest capture accepted at upload (422 above it), as JSON: `'{"max_points": 2000}'`
+    (the other limits keep `Limits`' defaults)."""
 
     worker_concurrency: int = 2
     """Worker processes started by `autolabel worker` without `--concurrency`."""

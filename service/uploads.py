@@ -3,12 +3,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import PurePath
-from typing import BinaryIO
+from typing import Annotated, BinaryIO
 
-from fastapi import Request, UploadFile
+from fastapi import Depends, Request, UploadFile
 from starlette.exceptions import HTTPException
 
 from autolabel import TrialError, read_trial
+from autolabel.trial import Limits
 from service.errors import Problem, problem_response
 
 
@@ -30,14 +31,23 @@ def file_name(upload: UploadFile) -> str:
     return name[:500] or "upload"
 
 
-def read_uploads(files: list[UploadFile]) -> list[Upload]:
-    """Read every file as a trial; if any cannot be read, a 422 names each such file."""
+def _capture_limits(request: Request) -> Limits:
+    return request.app.state.settings.capture_limits
+
+
+CaptureLimits = Annotated[Limits, Depends(_capture_limits)]
+"""The settings' `Limits` of the captures read at upload and download."""
+
+
+def read_uploads(files: list[UploadFile], limits: Limits) -> list[Upload]:
+    """Read every file as a trial within `limits`; if any cannot be read, a 422 names each such
+    file."""
     uploads, errors = [], []
     for upload in files:
         name = file_name(upload)
         upload.file.seek(0)
         try:
-            trial = read_trial(name, upload.file.read())
+            trial = read_trial(name, upload.file.read(), limits=limits)
         except TrialError as error:
             errors.append({"file": name, "message": str(error)})
             continue

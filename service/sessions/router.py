@@ -29,7 +29,7 @@ from service.jobs.schemas import JobOut
 from service.sessions.schemas import CaptureOut, Relabel, SessionOut, SessionSummaryOut
 from service.sessions.service import (add_capture, capture_out, label_capture, latest_result,
                                       session_out)
-from service.uploads import read_uploads
+from service.uploads import CaptureLimits, read_uploads
 
 router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422),
                    route_class=KeyFirst)
@@ -41,6 +41,7 @@ def upload_session(
     key: Operator,
     marker_set: MarkerSetDep,
     session: DbSession,
+    limits: CaptureLimits,
     files: Annotated[list[UploadFile], File(description="unlabelled C3D or TRC captures")],
     name: Annotated[Name, Form()],
     subject: Annotated[Name | None, Form()] = None,
@@ -50,7 +51,7 @@ def upload_session(
         description="`nightly`: leave the captures pending for the marker set's schedule")] = "now",
 ) -> SessionOut:
     """Upload a session's captures; each gets a label job, unless `when=nightly`."""
-    uploads = read_uploads(files)
+    uploads = read_uploads(files, limits)
     if when == "now" and registry.resolve(session, marker_set.id, registry.PRODUCTION) is None:
         raise Problem(409, f"marker set {marker_set.name!r} has no production model yet: train one "
                            "first, or upload with ?when=nightly", kind="no-model")
@@ -150,12 +151,13 @@ def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> dict:
 
 
 @router.get("/captures/{capture_id}/trajectories")
-def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession) -> dict:
+def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limits: CaptureLimits) -> dict:
     """The labelled markers' positions per frame for playback: `positions[frame][marker]` is
     `[x, y, z]` in mm, or null where the marker has no value."""
     result = _result(session, capture)
     labels = session.get(MarkerSet, capture.session.marker_set_id).labels
-    trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), markers=labels)
+    trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), markers=labels,
+                       limits=limits)
     points = np.round(trial.points, 1)
     positions = [[None if np.isnan(p[0]) else p.tolist() for p in frame] for frame in points]
     return {"labels": labels, "rate": trial.rate, "frames": trial.n_frames, "positions": positions}

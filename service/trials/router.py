@@ -13,7 +13,7 @@ from service.schemas import Page
 from service.trials.models import TrainingTrial
 from service.trials.schemas import TrialOut
 from service.trials.service import add_trial, missing_labels
-from service.uploads import read_uploads
+from service.uploads import CaptureLimits, read_uploads
 
 router = APIRouter(prefix="/marker-sets/{marker_set_id}/trials", tags=["training trials"],
                    responses=problems(401, 403, 404, 422), route_class=KeyFirst)
@@ -24,6 +24,7 @@ def upload_trials(
     key: Operator,
     marker_set: MarkerSetDep,
     session: DbSession,
+    limits: CaptureLimits,
     files: Annotated[list[UploadFile], File(description="labelled C3D or TRC files")],
     subjects: Annotated[list[str] | None, Form(
         description="one subject name per file, in order (empty: the file's SUBJECTS:NAMES, "
@@ -33,7 +34,7 @@ def upload_trials(
     subjects = subjects or []
     if len(subjects) > len(files):
         raise Problem(422, f"{len(subjects)} subjects for {len(files)} files", kind="invalid-request")
-    uploads = read_uploads(files)
+    uploads = read_uploads(files, limits)
     lacking = [(u.name, missing) for u in uploads if (missing := missing_labels(marker_set, u))]
     if lacking:
         raise Problem(
