@@ -2,9 +2,12 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 # Database tests run on SQLite and on this PostgreSQL (override to point elsewhere).
 export AUTOLABEL_TEST_POSTGRES_URL ?= postgresql+psycopg://postgres@127.0.0.1:5432/test
+# The browser test drives Debian's chromium (tests/test_ui.py reads the same variable).
+export AUTOLABEL_TEST_CHROMIUM ?= /usr/bin/chromium
 PIP_FLAGS := -c constraints.txt $(if $(wildcard /opt/wheels),--find-links /opt/wheels)
+CHROMIUM_INSTALL := apt-get update && apt-get install -y --no-install-recommends chromium
 
-.PHONY: install test bench run
+.PHONY: install chromium test bench run
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -12,13 +15,23 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PY) -m pip install -q $(PIP_FLAGS) -e '.[test]'
 	touch $@
 
-install: $(VENV)/.installed
+# npm ci writes node_modules/.package-lock.json: three.js and the browser driver, as locked.
+node_modules/.package-lock.json: package-lock.json
+	npm ci --no-audit --no-fund
 
-test: install
+install: $(VENV)/.installed node_modules/.package-lock.json
+
+# Installed with apt where this runs as root; otherwise the command to run is the error.
+chromium:
+	@test -x "$(AUTOLABEL_TEST_CHROMIUM)" || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then $(CHROMIUM_INSTALL); \
+	  else echo "$(AUTOLABEL_TEST_CHROMIUM) is missing: run  sudo sh -c '$(CHROMIUM_INSTALL)'" >&2; exit 1; fi; }
+
+test: install chromium
 	$(PY) -m pytest -q
 
-bench: install
+bench: $(VENV)/.installed
 	$(PY) -m bench
 
-run: install
+run: $(VENV)/.installed
 	$(VENV)/bin/autolabel run
