@@ -1,6 +1,7 @@
 """The Labeller: learns marker positions from sensor readings, and labels captures."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -10,9 +11,10 @@ from typing import Callable, BinaryIO
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from autolabel import fill, tracking
+from autolabel import fill, geometry, tracking
+from autolabel.intervals import pack, runs
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
-from autolabel.normalise import box, centroids, detect_vertical, principal_heading, rotation
+from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
 from autolabel.params import LabelOptions, TrainingParams, check
 from autolabel.trial import Trial, TrialError
 
@@ -77,11 +79,12 @@ class Labeller(TrainingParams):
         if len(markers) < 3:
             raise TrialError("the training trials share fewer than 3 marker labels")
         torch.manual_seed(self.seed)
-        shapes, boxes, reference = [], [], None
+        shapes, boxes, reference, radii = [], [], None, []
         for trial in trials:
             points = trial.marker_points(markers)
             vertical = self._vertical(trial, points)
             centred = points - centroids(points)[:, None]
+            radii.append(body_radius(centred))
             flat = centred @ rotation(vertical, 0.0)
             mean_shape = np.nanmean(flat, axis=0)
             if reference is None:
@@ -94,6 +97,8 @@ class Labeller(TrainingParams):
             shapes.append(body)
             boxes.append(np.broadcast_to(np.stack([lo, hi]), (len(body), 2, 3)))
         self.markers_ = markers
+        self.body_radius_ = max(radii)
+        self.geometry_ = geometry.learn([trial.marker_points(markers) for trial in trials])
         self.reference_shape_ = np.nanmean(np.concatenate(shapes), axis=0)
         pool = torch.as_tensor(np.concatenate(shapes), dtype=torch.float32)
         pool_box = torch.as_tensor(np.concatenate(boxes), dtype=torch.float32)
@@ -218,7 +223,7 @@ class Labeller(TrainingParams):
         def misfit(heading: float) -> float:
             turn = rotation(vertical, heading)
             est = self._predict(sample, turn, *box(sample @ turn, self.box_quantile))
-            d = np.sqrt(_squared_distances(est, sample))  # [F, M, N]
+            d = np.sqrt(fill.squared_distances(est, sample))  # [F, M, N]
             d = np.minimum(np.nan_to_num(d, nan=MISFIT_CLIP), MISFIT_CLIP)
             return float(d.min(axis=2).mean() + d.min(axis=1).mean())
 
@@ -239,7 +244,7 @@ class Labeller(TrainingParams):
         body = centred @ turn
         est = self._predict(centred, turn, *box(body, self.box_quantile)) @ turn
         paired = np.full_like(est, np.nan)
-        distances = np.sqrt(_squared_distances(est, body))  # [F, M, N]
+        distances = np.sqrt(fill.squared_distances(est, body))  # [F, M, N]
         for f in range(len(body)):
             valid = np.flatnonzero(~np.isnan(body[f, :, 0]))
             rows, cols = linear_sum_assignment(distances[f][:, valid])
@@ -260,13 +265,14 @@ class Labeller(TrainingParams):
         options = options or LabelOptions()
         self._check_is_fitted()
         points = np.ascontiguousarray(trial.points)  # frame by frame, as every stage reads it
-        valid = ~np.isnan(points[..., 0])
+        body = on_body(points, self.body_radius_)  # far points (reflections) neither estimate nor seed
+        valid = ~np.isnan(body[..., 0])
         if not valid.any():
             raise TrialError(f"{trial.name}: the capture holds no valid points")
         n_frames, n_markers = len(points), len(self.markers_)
         vertical = self._vertical(trial, points)
         step(0.0, "estimating marker positions")
-        estimates, heading = self.estimate(points, vertical)
+        estimates, heading = self.estimate(body, vertical)
         dt = 1.0 / trial.rate
         gate = options.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
         step(0.2, "tracking")
@@ -286,8 +292,8 @@ class Labeller(TrainingParams):
         in_trusted = fragment[trusted]
         seen = np.bincount(in_trusted[in_trusted >= 0], minlength=len(span))
         long = seen >= options.sure_length * trial.rate
-        costs = tracking.fragment_costs(points, fragment, estimates, options.reach)
-        labels, confidence = tracking.assign_labels(costs, span, alive, n_frames, options.reject_cost, long)
+        network_costs = tracking.fragment_costs(points, fragment, estimates, options.reach)
+        labels, confidence = tracking.assign_labels(network_costs, span, alive, n_frames, options.reject_cost, long)
         labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
         step(0.6, "checking fragments")
         sure = (labels >= 0) & np.isin(np.arange(len(span)), np.concatenate(alive))
@@ -309,6 +315,9 @@ class Labeller(TrainingParams):
             decided = labels >= 0
             labels, again = tracking.assign_labels(costs, span, [], n_frames, options.reject_cost, ~sure, labels)
             confidence = np.where(decided, confidence, again)
+        # The network proposes; the subject's rigid geometry disposes.
+        labels, confidence = geometry.decide(points, fragment, labels, confidence, span, network_costs,
+                                             self.geometry_, options.reject_cost)
         labels = np.where(confidence >= options.min_confidence, labels, -1)
         step(0.8, "filling gaps")
         measured = tracking.trajectories(points, fragment, labels, n_markers)
@@ -366,7 +375,9 @@ class Labeller(TrainingParams):
         self._check_is_fitted()
         meta = {"format": FORMAT, "params": self.get_params(), "markers": self.markers_,
                 "metrics": self.metrics_, "versions": self.versions_}
-        arrays = {"reference_shape": self.reference_shape_, **{f"scaling_{k}": v for k, v in self.scaling_.items()}}
+        arrays = {"reference_shape": self.reference_shape_, "body_radius": np.array(self.body_radius_),
+                  **{f"scaling_{k}": v for k, v in self.scaling_.items()},
+                  **{f"geometry_{k}": v for k, v in dataclasses.asdict(self.geometry_).items()}}
         for i, (weight, bias) in enumerate(zip(self.net_.weights, self.net_.biases)):
             arrays[f"weight_{i}"], arrays[f"bias_{i}"] = weight, bias
         if isinstance(file, (str, os.PathLike)):  # np.savez would add ".npz" to the name
@@ -398,6 +409,9 @@ class Labeller(TrainingParams):
                                    tuple(arrays[f"bias_{i}"] for i in layers))
             model.scaling_ = {k: arrays[f"scaling_{k}"] for k in ("in_lo", "in_hi", "out_lo", "out_hi")}
             model.reference_shape_ = arrays["reference_shape"]
+            model.body_radius_ = float(arrays["body_radius"])
+            model.geometry_ = geometry.Geometry(**{field.name: arrays[f"geometry_{field.name}"]
+                                                   for field in dataclasses.fields(geometry.Geometry)})
             model.markers_, model.metrics_, model.versions_ = meta["markers"], meta["metrics"], meta["versions"]
         except (KeyError, TypeError, TrialError) as error:
             raise ModelFileError(f"{name}: an incomplete autolabel model file ({error})") from None
@@ -438,20 +452,15 @@ def _recheck(points, fragment, labels, confidence, span, known, ranking, doubtfu
             window[len(ends[0]) : len(ends[0]) + len(frames), own] = np.nan  # the fragment left out
             carried = fill.carried(window, m, ranking, len(ends[0]), len(ends[0]) + len(frames))
             if carried is not None:
-                row[m] = np.mean(np.minimum(np.linalg.norm(points[frames, slots] - carried, axis=-1) / reach, 1) ** 2)
+                row[m] = tracking.clipped_cost(points[frames, slots], carried, reach)
         best = int(np.argmin(row))
         if best != own and row[best] <= threshold:
             labels[f] = best
-            confidence[f] = float(np.clip(1 - row[best] / max(min(threshold, np.delete(row, best).min()), 1e-9), 0, 1))
+            confidence[f] = tracking.label_confidence(row, best, threshold)
             whole = fragment == f
             known[whole.any(axis=1), own] = np.nan
             known[whole.any(axis=1), best] = points[whole]
     return labels, confidence
-
-
-def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Squared distances `[F, M, N]` between the points `a` `[F, M, 3]` and `b` `[F, N, 3]`."""
-    return sum((a[:, :, None, k] - b[:, None, :, k]) ** 2 for k in range(3))
 
 
 def _unlabelled(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray) -> np.ndarray:
@@ -473,20 +482,13 @@ def _low_confidence(fragment: np.ndarray, labels: np.ndarray, confidence: np.nda
 def _pack(span: np.ndarray, chosen: np.ndarray) -> np.ndarray:
     """Columns for the chosen fragments so that none overlap in time (-1 for the others)."""
     column = np.full(len(span), -1)
-    ends: list[int] = []
-    for f in np.flatnonzero(chosen)[np.argsort(span[chosen, 0], kind="stable")]:
-        c = next((i for i, end in enumerate(ends) if end < span[f, 0]), len(ends))
-        if c == len(ends):
-            ends.append(0)
-        ends[c] = span[f, 1]
-        column[f] = c
+    column[chosen] = pack(span[chosen, 0], span[chosen, 1] + 1)
     return column
 
 
 def _ranges(flags: np.ndarray) -> list[list[int]]:
     """Runs of True as `[[start, stop], ...]`, stop exclusive."""
-    edge = np.diff(np.concatenate([[0], flags.astype(np.int8), [0]]))
-    return [[int(a), int(b)] for a, b in zip(np.flatnonzero(edge == 1), np.flatnonzero(edge == -1))]
+    return [[int(a), int(b)] for a, b in zip(*runs(flags))]
 
 
 def _common_labels(trials: list[Trial]) -> list[str]:

@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from autolabel.trial import TrialError
+
+BODY_MARGIN = 1.25  # the gate around the body, relative to the farthest training marker from the centroid
 
 
 def detect_vertical(points: np.ndarray) -> int:
@@ -12,9 +15,58 @@ def detect_vertical(points: np.ndarray) -> int:
     points = points[(~np.isnan(points[..., 0])).sum(axis=1) >= 2]  # frames with a spread
     if not len(points):
         raise TrialError("no frame holds two points: the vertical axis cannot be found")
-    centred = points - centroids(points)[:, None]
-    spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)
+    centred = points - np.nanmedian(points, axis=1, keepdims=True)
+    spread = np.nanmedian(np.nanmedian(np.abs(centred), axis=1), axis=0)  # robust to far points
     return int(np.nanargmax(spread))
+
+
+def body_radius(centred: np.ndarray) -> float:
+    """The gate radius (mm) around a subject: `BODY_MARGIN` times its farthest marker from the centroid.
+
+    `centred` is `[F, M, 3]`, marker positions relative to each frame's centroid.
+    """
+    return BODY_MARGIN * float(np.nanmax(np.linalg.norm(centred, axis=-1)))
+
+
+def on_body(points: np.ndarray, radius: float) -> np.ndarray:
+    """The points `[F, N, 3]` within `radius` of the body's centre, the others NaN.
+
+    The centre is found robustly, so that points far from the subject (stationary reflections,
+    a marker left on the floor) move it little: the per-axis median of the frame, then the
+    mean of the points within `radius` of it.
+    """
+    return _on_body(np.ascontiguousarray(points, dtype=np.float64), float(radius))
+
+
+@njit(cache=True)
+def _on_body(points, radius):  # pragma: no cover - compiled
+    out = points.copy()
+    limit = radius * radius
+    for t in range(points.shape[0]):
+        valid = np.flatnonzero(~np.isnan(points[t, :, 0]))
+        if len(valid) == 0:
+            continue
+        centre = np.empty(3)
+        for k in range(3):
+            centre[k] = np.median(points[t, valid, k])
+        for _ in range(2):  # the median, then the mean of the points near it
+            total, count = np.zeros(3), 0
+            for j in valid:
+                d = 0.0
+                for k in range(3):
+                    d += (points[t, j, k] - centre[k]) ** 2
+                if d <= limit:
+                    total += points[t, j]
+                    count += 1
+            if count:
+                centre = total / count
+        for j in valid:
+            d = 0.0
+            for k in range(3):
+                d += (points[t, j, k] - centre[k]) ** 2
+            if d > limit:
+                out[t, j] = np.nan
+    return out
 
 
 def centroids(points: np.ndarray) -> np.ndarray:
