@@ -214,8 +214,8 @@ class _BlockWriter(c3d.Writer):
         """Take the header and every parameter of `reader` (read from `data`), in Intel byte order.
 
         `c3d` upper-cases parameter names; the file's own spelling (PROCESSING:Bodymass) is kept.
-        Groups are numbered from 1, leaving ids for the groups `c3d.Writer` adds (TRIAL); those
-        that C3D cannot name (no name record, a name over 127 bytes) are left out. Parameter
+        Groups are numbered from 1, leaving ids for the three `c3d.Writer` may add (POINT, ANALOG,
+        TRIAL); those that C3D cannot name (no name record, a name over 127 bytes) are left out. Parameter
         names and descriptions are cut to the 127 and 255 bytes that C3D allows.
         """
         spelling = {(group, name.upper()): name for _, _, group, name, _ in _records(data)[1]}
@@ -228,7 +228,7 @@ class _BlockWriter(c3d.Writer):
                 self._header.encode_events(events)
         self.remove_group("ANALOG")  # the empty one Writer() made
         named = [(i, g) for i, g in reader.group_listed() if g.name is not None and len(g.name.encode()) <= 127]
-        for new_id, (group_id, group) in enumerate(named[:120], 1):
+        for new_id, (group_id, group) in enumerate(named[:124], 1):  # ids go to 127
             new = self.add_group(new_id, group.name, _fit(group.desc, 255))
             for key, param in group.param_items():
                 new.add_param(
