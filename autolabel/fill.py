@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from autolabel.intervals import runs
+
 
 SPLINE_SECONDS = 0.05  # gaps up to this long are bridged best by the spline (see score_gap_fill)
 DONORS = 8  # donors the regression learns from
@@ -21,8 +23,7 @@ def gaps(present: np.ndarray, edges: bool = False) -> list[tuple[int, int]]:
 
     With `edges`, also the runs before the first and after the last present sample.
     """
-    edge = np.diff(np.concatenate([[1], present.astype(np.int8), [1]]))
-    starts, stops = np.flatnonzero(edge == -1), np.flatnonzero(edge == 1)
+    starts, stops = runs(~present)
     return [(a, b) for a, b in zip(starts, stops) if edges or (a > 0 and b < len(present))]
 
 
@@ -139,7 +140,7 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     rigid neighbours the closer one, which carries the marker more faithfully, comes first.
     """
     sample = points[:: max(1, len(points) // 400)]
-    d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
+    d = np.sqrt(squared_distances(sample, sample))
     seen = ~np.isnan(d)
     together = seen.sum(axis=0)
     d = np.where(seen, d, 0.0)
@@ -149,6 +150,12 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     score[together == 0] = np.inf
     np.fill_diagonal(score, np.inf)
     return np.argsort(score, axis=1)[:, :-1]
+
+
+def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distances `[F, M, N]` between the points `a` `[F, M, 3]` and `b` `[F, N, 3]` of
+    every frame (as np.linalg.norm sums them, without its `[F, M, N, 3]` temporary)."""
+    return sum((a[:, :, None, k] - b[:, None, :, k]) ** 2 for k in range(3))
 
 
 def donors_for(points: np.ndarray, ranking: np.ndarray, start: int, stop: int, count: int = 3) -> np.ndarray:

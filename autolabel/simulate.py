@@ -15,6 +15,7 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components
 
 from autolabel.fill import carried, fill_gaps, regressed, rigid_donors, spline_fill, spline_frames
+from autolabel.intervals import pack
 from autolabel.normalise import centroids, detect_vertical, rotation
 from autolabel.trial import Trial
 
@@ -301,16 +302,8 @@ def _columns(n_frames: int, events: list[tuple[int, int]]) -> np.ndarray:
 
 
 def _packed(events: list[tuple[int, int]]) -> list[int]:
-    """A column for every (start, length) event, in order of start, reusing columns that are free."""
-    free: list[int] = []  # the frame at which each column becomes free
-    columns = []
-    for start, length in events:
-        column = next((c for c, at in enumerate(free) if at <= start), len(free))
-        if column == len(free):
-            free.append(0)
-        free[column] = start + length
-        columns.append(column)
-    return columns
+    """A column for every (start, length) event, reusing columns that are free (`intervals.pack`)."""
+    return list(pack([start for start, _ in events], [start + length for start, length in events]))
 
 
 def score(labelled: Trial, truth: np.ndarray, markers: list[str], report: dict | None = None,

@@ -5,6 +5,8 @@ import numpy as np
 from numba import njit
 from scipy.optimize import linear_sum_assignment
 
+from autolabel.fill import squared_distances
+from autolabel.intervals import runs
 from autolabel.normalise import centroids
 
 UNREACHABLE = 1e9
@@ -235,11 +237,31 @@ def _fragment_costs(points, fragment, estimates, reach, among):  # pragma: no co
             length[f] += 1
             for k in range(n_known):
                 m = known[k]
-                total[f, m] += max(1.0 - _squared(points[t, j], estimates[t, m]) * scale, 0.0)
+                total[f, m] += 1.0 - _clipped(_squared(points[t, j], estimates[t, m]) * scale)
     for f in range(n_fragments):
         for m in range(n_markers):
             total[f, m] = 1.0 - total[f, m] / max(length[f], 1.0) if length[f] > 0 else 0.0
     return total
+
+
+def clipped_cost(points: np.ndarray, targets: np.ndarray, reach: float) -> float:
+    """Mean cost of giving the points `[n, 3]` the label whose positions are `targets` `[n, 3]`:
+    min(d/reach, 1)^2 per point, as `fragment_costs` counts it."""
+    return _mean_clipped(points, targets, 1.0 / reach**2)
+
+
+@njit(cache=True)
+def _mean_clipped(points, targets, scale):  # pragma: no cover - compiled
+    total = 0.0
+    for i in range(len(points)):
+        total += _clipped(_squared(points[i], targets[i]) * scale)
+    return total / len(points)
+
+
+@njit(cache=True, inline="always")
+def _clipped(scaled):  # pragma: no cover - compiled
+    """The cost of one point at squared distance `scaled` (in units of reach^2): at most 1."""
+    return min(scaled, 1.0)
 
 
 def trajectories(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
@@ -295,9 +317,7 @@ def seed_frame(counts: np.ndarray, n_markers: int) -> int:
     With no complete frame, the middle of the longest run of the highest count.
     """
     target = n_markers if (counts == n_markers).any() else counts.max()
-    hit = np.concatenate([[False], counts == target, [False]])
-    edges = np.flatnonzero(np.diff(hit.astype(np.int8)))
-    starts, stops = edges[::2], edges[1::2]
+    starts, stops = runs(counts == target)
     best = np.argmax(stops - starts)
     return int((starts[best] + stops[best] - 1) // 2)
 
@@ -324,9 +344,7 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
 
     def take(f: int, m: int, row: np.ndarray) -> None:
         label[f] = m
-        others = np.delete(row, m)
-        runner_up = min(threshold, others.min()) if len(others) else threshold
-        confidence[f] = float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
+        confidence[f] = label_confidence(row, m, threshold)
         occupied[m, span[f, 0] : span[f, 1] + 1] = True
 
     for f in np.flatnonzero(label >= 0):
@@ -354,8 +372,22 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
     return label, confidence
 
 
+def label_confidence(row: np.ndarray, m: int, threshold: float) -> float:
+    """How clearly label `m` wins in the cost `row` (0-1): 1 - its cost / the next one's, that
+    next cost taken at most `threshold`."""
+    others = np.delete(row, m)
+    runner_up = min(threshold, others.min()) if len(others) else threshold
+    return float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
+
+
+# Swap repair (repair_swaps). Chosen by hand when it was written (commit 3064bcb), not tuned:
+SWAP_NEAR = 200.0  # mm: markers of one cluster, or a left and a right one, lie this close
+SWAP_CLEAR = 0.5  # a swap must halve the misfit: an even trade keeps the labels as they are
+SWAP_SAMPLE = 200  # frames of the estimates whose median distance decides who are neighbours
+
+
 def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray,
-                 estimates: np.ndarray, near: float = 200.0, clear: float = 0.5) -> np.ndarray:
+                 estimates: np.ndarray, near: float = SWAP_NEAR, clear: float = SWAP_CLEAR) -> np.ndarray:
     """Swap two markers' labels where the swap explains their relative position better.
 
     The network may misplace two neighbours (markers of one cluster, or a left and a right
@@ -367,8 +399,8 @@ def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, s
     """
     labels = labels.copy()
     tracks = trajectories(points, fragment, labels, estimates.shape[1])
-    sample = estimates[:: max(1, len(points) // 200)]
-    spread = np.median(np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1), axis=0)
+    sample = estimates[:: max(1, len(points) // SWAP_SAMPLE)]
+    spread = np.median(np.sqrt(squared_distances(sample, sample)), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
         for block in _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
             start, stop = span[block, 0].min(), span[block, 1].max() + 1
