@@ -1,6 +1,6 @@
 """`make bench`: every benchmark, each printing its own table."""
 from bench import labelling, queue
 
-labelling.main()
+labelling.main([])
 print()
 queue.main([])
