@@ -297,3 +297,72 @@ def test_a_full_disk_makes_health_and_writes_answer_503(small_disk, start_api_se
     (small_disk / "filler").unlink()
     assert api.get("/health").status_code == 200
     api.close()
+
+
+def add_labelled_capture(url: str, trial, frames: int) -> int:
+    """A capture of `frames` frames (the trial repeated), labelled as if by a worker."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from autolabel import trial_bytes
+    from service.blobs import service as blobs
+    from service.markersets.models import MarkerSet
+    from service.registry import service as registry
+    from service.sessions.models import Capture, CaptureSession, LabellingResult
+
+    repeats = -(-frames // trial.n_frames)
+    long = replace(trial, points=np.concatenate([trial.points] * repeats)[:frames])
+    db = Database(url)
+    try:
+        with db.transaction() as session:
+            marker_set = MarkerSet(name="long", labels=list(trial.labels))
+            session.add(marker_set)
+            session.flush()
+            blob = blobs.store_bytes(session, trial_bytes(long, "c3d")).sha256
+            version = registry.create_version(session, marker_set.id, artifact_sha256=blob,
+                                              params={}, library_versions={}, dataset=[], metrics={})
+            lab = CaptureSession(marker_set_id=marker_set.id, name="long")
+            job = Job(kind="label", state="succeeded")
+            session.add_all([lab, job])
+            session.flush()
+            capture = Capture(session_id=lab.id, file_name="long.c3d", frames=frames,
+                              rate=trial.rate, blob_sha256=blob, job_id=job.id)
+            session.add(capture)
+            session.flush()
+            session.add(LabellingResult(capture_id=capture.id, model_version_id=version.id,
+                                        job_id=job.id, labelled_sha256=blob, report={}))
+            return capture.id
+    finally:
+        db.dispose()
+
+
+def test_concurrent_downloads_do_not_hold_up_health_on_sqlite(sqlite_url, start_api_server, data):
+    """Five downloads of a long capture's trajectories at once; health is asked meanwhile. Reads
+    take no write lock, so health waits for none of them (only for its share of the CPU)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    trial = read_trial(data / "hamner2013-running" / "subject01" / "Run_3.trc")
+    capture_id = add_labelled_capture(sqlite_url, trial, 30_000)
+    key = keys_for(sqlite_url)["admin"]
+    server = start_api_server(sqlite_url)
+    headers = {"Authorization": f"Bearer {key}"}
+
+    def download(_) -> float:
+        response, seconds = timed(lambda: httpx.get(
+            f"{server.url}/api/v1/captures/{capture_id}/trajectories", headers=headers, timeout=300))
+        assert response.status_code == 200 and response.json()["frames"] == 30_000
+        return seconds
+
+    with ThreadPoolExecutor(5) as downloads:
+        running = downloads.map(download, range(5))
+        health = []
+        time.sleep(0.2)
+        for _ in range(5):
+            response, seconds = timed(lambda: httpx.get(f"{server.url}/api/v1/health", timeout=300))
+            assert response.status_code == 200, response.text
+            health.append(seconds)
+        took = list(running)
+    print(f"\n5 concurrent /trajectories of 30,000 frames: {', '.join(f'{s:.1f}' for s in took)} s; "
+          f"/health meanwhile: {', '.join(f'{s:.2f}' for s in health)} s")
+    assert max(health) < max(took), "health waited for the downloads"

@@ -189,3 +189,23 @@ def test_a_job_and_its_upload_commit_together(db):
     with db.transaction() as session:
         assert session.scalar(select(func.count()).select_from(Job)) == 0
         assert session.scalar(select(func.count()).select_from(Blob)) == 0
+
+
+def test_a_cancelled_running_job_stops_at_its_next_progress_step(database_url, db, worker_pool,
+                                                                wait_for):
+    """A 100 s job reporting progress every 0.1 s stops within about a second of its cancel,
+    long before its worker's next heartbeat (every 10 s with a 60 s lease) would notice."""
+    pool = worker_pool(database_url, 1, AUTOLABEL_LEASE_SECONDS="60")
+    with db.transaction() as session:
+        job_id = enqueue(session, "sleep", {"seconds": 100, "steps": 1000}).id
+    wait_for(lambda: job(db, job_id).progress > 0, 90, what="the job to make progress")
+    with db.transaction() as session:
+        assert cancel(session, session.get(Job, job_id))
+    cancelled = time.monotonic()
+    wait_for(lambda: f"job {job_id} sleep: lease lost" in pool.log(), 30, interval=0.05,
+             what="the worker to drop the cancelled job")
+    stopped = time.monotonic() - cancelled
+    print(f"\ncancelled job stopped after {stopped:.2f}s")
+    assert stopped < 5
+    assert job(db, job_id).state == "cancelled"
+    assert pool.stop() == 0
