@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autolabel.tracking import Fragments, Labelling
+
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
 PARTNERS = 8  # rigid partners kept per marker, the steadiest first
@@ -98,13 +100,13 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
 class Labelled:
     """The labelled trajectories `[F, M, 3]` and which fragment holds each label in each frame."""
 
-    def __init__(self, points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, n_markers: int):
-        self.points, self.fragment = points, fragment
+    def __init__(self, fragments: Fragments, labels: np.ndarray, n_markers: int):
+        self.points = points = fragments.points
         self.tracks = np.full((len(points), n_markers, 3), np.nan)
         self.holder = np.full((len(points), n_markers), -1)
-        frames, slots = np.nonzero(fragment >= 0)
+        frames, slots = np.nonzero(fragments.ids >= 0)
         self.where = {}  # fragment -> (frames, slots)
-        ids = fragment[frames, slots]
+        ids = fragments.ids[frames, slots]
         order = np.argsort(ids, kind="stable")
         bounds = np.flatnonzero(np.diff(ids[order])) + 1
         for chunk in np.split(order, bounds):
@@ -159,9 +161,9 @@ BAD = 4.0  # mean squared z-score above which a fragment's label breaks the subj
 GOOD = 1.5  # ... and below which a label fits it
 
 
-def decide(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, confidence: np.ndarray,
-           span: np.ndarray, costs: np.ndarray, geometry: Geometry, reject: float) -> tuple[np.ndarray, np.ndarray]:
-    """Labels and confidences re-decided against the subject's rigid geometry.
+def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geometry: Geometry,
+           reject: float) -> Labelling:
+    """The labelling re-decided against the subject's rigid geometry.
 
     First, a label held by a fragment that the training subjects' distances fit much worse than
     an unlabelled fragment seen at the same time (a marker the set lacks, a lingering ghost)
@@ -170,8 +172,8 @@ def decide(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, confide
     one free label that fits it, when the network finds it plausible (cost within `reject`).
     A labelled fragment's confidence falls with its misfit.
     """
-    labels, confidence = labels.copy(), confidence.copy()
-    state = Labelled(points, fragment, labels, geometry.partners.shape[0])
+    labels, confidence, span = labelling.labels.copy(), labelling.confidence.copy(), fragments.spans
+    state = Labelled(fragments, labels, geometry.partners.shape[0])
     length = span[:, 1] - span[:, 0]
 
     def free(f: int, m: int, apart: int = -1) -> bool:
@@ -238,7 +240,7 @@ def decide(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, confide
         cost, n = state.misfit(f, int(labels[f]), reference)
         fit = float(np.clip(1 - cost / BAD, 0, 1)) if n else confidence[f]
         confidence[f] = fit if f in placed else min(confidence[f], fit)
-    return labels, confidence
+    return Labelling(labels, confidence)
 
 
 def _best_label(state: Labelled, f: int, reference: Reference, costs: np.ndarray, reject: float, free) -> int | None:

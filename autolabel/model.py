@@ -16,6 +16,8 @@ from autolabel.intervals import pack, runs
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
 from autolabel.params import LabelOptions, TrainingParams, check
+from autolabel.report import FragmentReport, MarkerReport, Report, Section
+from autolabel.tracking import Fragments, Labelling
 from autolabel.trial import Trial, TrialError
 
 Progress = Callable[[float, str], None]
@@ -255,7 +257,7 @@ class Labeller(TrainingParams):
 
     # ------------------------------------------------------------------------------ labelling
     def label(self, trial: Trial, progress: Progress | None = None, *,
-              options: LabelOptions | None = None) -> tuple[Trial, dict]:
+              options: LabelOptions | None = None) -> tuple[Trial, Report]:
         """Label a capture: the full autotracking procedure. Returns the labelled trial and a report.
 
         The labelled trial has one point per marker of the marker set, in order, then the
@@ -266,103 +268,60 @@ class Labeller(TrainingParams):
         self._check_is_fitted()
         points = np.ascontiguousarray(trial.points)  # frame by frame, as every stage reads it
         body = on_body(points, self.body_radius_)  # far points (reflections) neither estimate nor seed
-        valid = ~np.isnan(body[..., 0])
-        if not valid.any():
+        counts = (~np.isnan(body[..., 0])).sum(axis=1)
+        if not counts.any():
             raise TrialError(f"{trial.name}: the capture holds no valid points")
-        n_frames, n_markers = len(points), len(self.markers_)
+        n_markers = len(self.markers_)
         vertical = self._vertical(trial, points)
         step(0.0, "estimating marker positions")
         estimates, heading = self.estimate(body, vertical)
-        dt = 1.0 / trial.rate
-        gate = options.max_acceleration * 1000.0 * dt * dt + 2 * self.noise + 1.0
         step(0.2, "tracking")
-        fragment = tracking.link(points, estimates, gate, 2 * gate, 2 * self.noise)
-        span = tracking.spans(fragment)
-        counts = valid.sum(axis=1)
-        parts = tracking.sections(counts)
-        seeds = [start + tracking.seed_frame(counts[start:stop], n_markers) for start, stop in parts]
-        # The network is trusted in frames about as complete as those it was trained on; the
-        # rest (a subject entering or leaving the volume) are left to the rigid check below.
-        trusted = counts >= (1 - self.hide_fraction) * n_markers
-        if not trusted[seeds].any():
-            trusted[:] = True
-        order = sorted((seed for seed in seeds if trusted[seed]), key=lambda seed: -counts[seed])
-        alive = [np.unique(fragment[seed][fragment[seed] >= 0]) for seed in order]
-        # Long fragments are labelled first, from the network's estimates over their whole life.
-        in_trusted = fragment[trusted]
-        seen = np.bincount(in_trusted[in_trusted >= 0], minlength=len(span))
-        long = seen >= options.sure_length * trial.rate
-        network_costs = tracking.fragment_costs(points, fragment, estimates, options.reach)
-        labels, confidence = tracking.assign_labels(network_costs, span, alive, n_frames, options.reject_cost, long)
-        labels = tracking.repair_swaps(points, fragment, labels, span, estimates)
+        gate = options.max_acceleration * 1000.0 / trial.rate**2 + 2 * self.noise + 1.0
+        fragments = tracking.track(points, estimates, gate, 2 * self.noise)
+        seeds = tracking.seeding(counts, n_markers, self.hide_fraction)
+        network_costs = tracking.fragment_costs(fragments, estimates, options.reach)
+        labelling = tracking.label_from_network(fragments, network_costs, seeds, counts,
+                                                options.sure_length * trial.rate, options.reject_cost)
+        labelling = tracking.repair_swaps(fragments, labelling, estimates)
         step(0.6, "checking fragments")
-        sure = (labels >= 0) & np.isin(np.arange(len(span)), np.concatenate(alive))
-        known = tracking.trajectories(points, fragment, labels, n_markers)
-        # Fragments labelled at a seed frame are sure, but a close call among them is checked
-        # against where the other markers' rigid donors carry each label.
-        doubt = sure & (confidence < options.recheck_confidence)
-        ranking = fill.rigid_donors(known)
-        labels, confidence = _recheck(points, fragment, labels, confidence, span, known, ranking, doubt,
-                                      options.near_reach, options.reject_cost)
-        if (~sure).any():
-            # The rest (markers seen again after a gap, ghosts, markers seen briefly) are
-            # decided against where the sure markers' rigid neighbours carry each missing
-            # marker; without such support they stay unlabelled, since a wrong label costs
-            # more than a missing one.
-            unsure = ~sure[fragment] & (fragment >= 0)
-            near = fill.rigid_predictions(known, unsure.any(axis=1), ranking)
-            costs = tracking.fragment_costs(points, fragment, near, options.near_reach, ~sure)
-            decided = labels >= 0
-            labels, again = tracking.assign_labels(costs, span, [], n_frames, options.reject_cost, ~sure, labels)
-            confidence = np.where(decided, confidence, again)
+        ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers))
+        seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))
+        sure = (labelling.labels >= 0) & seeded
+        labelling = _recheck(fragments, labelling, ranking, sure & (labelling.confidence < options.recheck_confidence),
+                             options.near_reach, options.reject_cost)
+        labelling = _check_unsure(fragments, labelling, ~sure, ranking, options.near_reach, options.reject_cost)
         # The network proposes; the subject's rigid geometry disposes.
-        labels, confidence = geometry.decide(points, fragment, labels, confidence, span, network_costs,
-                                             self.geometry_, options.reject_cost)
-        labels = np.where(confidence >= options.min_confidence, labels, -1)
+        labelling = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost)
+        labelling = labelling.floored(options.min_confidence)
         step(0.8, "filling gaps")
-        measured = tracking.trajectories(points, fragment, labels, n_markers)
+        measured = fragments.trajectories(labelling, n_markers)
         markers, filled, gap_report = fill.fill_gaps(measured, int(round(options.max_gap * trial.rate)),
                                                      fill.spline_frames(trial.rate), ranking)
-        extra = _unlabelled(points, fragment, labels, span)
-        doubtful = self._doubtful(markers, estimates, filled, options.reach) | _low_confidence(fragment, labels, confidence,
-                                                                                  options.review_confidence)
-        report = {
-            "file": trial.name,
-            "frames": n_frames,
-            "first_frame": trial.first_frame,
-            "rate": trial.rate,
-            "vertical_axis": "xyz"[vertical],
-            "heading_degrees": round(float(np.degrees(heading)) % 360, 1),
-            "point_counts": counts.tolist(),
-            "sections": [{"start": int(a), "stop": int(b), "seed": int(s) if trusted[s] else None}
-                         for (a, b), s in zip(parts, seeds)],
-            "markers": {
-                name: {
-                    "labelled": round(float((~np.isnan(measured[:, m, 0])).mean()), 6),
-                    "gaps_filled": [list(g) for g in gap_report[m]["filled"]],
-                    "gaps_left": [list(g) for g in gap_report[m]["left"]],
-                }
-                for m, name in enumerate(self.markers_)
-            },
-            "fragments": [
-                {"label": self.markers_[labels[f]], "start": int(span[f, 0]), "stop": int(span[f, 1]) + 1,
-                 "confidence": round(float(confidence[f]), 3)}
-                for f in np.flatnonzero(labels >= 0)
-            ],
-            "unlabelled_fragments": int((labels < 0).sum()),
-            "doubtful_frames": _ranges(doubtful),
-        }
+        doubtful = _far(markers, estimates, filled, options.reach) | _low_confidence(fragments, labelling,
+                                                                                   options.review_confidence)
+        report = Report(
+            file=trial.name, frames=len(points), first_frame=trial.first_frame, rate=trial.rate,
+            vertical_axis="xyz"[vertical], heading_degrees=round(float(np.degrees(heading)) % 360, 1),
+            point_counts=counts.tolist(),
+            sections=[Section(start=int(a), stop=int(b), seed=int(s) if seeds.trusted[s] else None)
+                      for (a, b), s in zip(seeds.sections, seeds.seeds)],
+            markers={name: MarkerReport(labelled=round(float((~np.isnan(measured[:, m, 0])).mean()), 6),
+                                        gaps_filled=gap_report[m]["filled"], gaps_left=gap_report[m]["left"])
+                     for m, name in enumerate(self.markers_)},
+            fragments=[FragmentReport(label=self.markers_[labelling.labels[f]], start=int(fragments.spans[f, 0]),
+                                      stop=int(fragments.spans[f, 1]) + 1,
+                                      confidence=round(float(labelling.confidence[f]), 3))
+                       for f in np.flatnonzero(labelling.labels >= 0)],
+            unlabelled_fragments=int((labelling.labels < 0).sum()),
+            doubtful_frames=_ranges(doubtful),
+        )
         step(1.0, "labelled")
+        extra = _unlabelled(fragments, labelling)
         names = self.markers_ + [f"*{i}" for i in range(extra.shape[1])]
         all_filled = np.concatenate([filled, np.zeros(extra.shape[:2], dtype=bool)], axis=1)
         out = Trial(names, np.concatenate([markers, extra], axis=1), trial.rate, trial.first_frame, vertical,
                     trial.name, trial.subject, all_filled, trial.source)
         return out, report
-
-    def _doubtful(self, labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
-        """Frames where a measured label lies farther than `reach` from the network's estimate."""
-        far = ((labelled - estimates) ** 2).sum(axis=-1) > reach**2
-        return (far & ~filled).any(axis=1)
 
     def _check_is_fitted(self) -> None:
         if not hasattr(self, "net_"):
@@ -429,18 +388,21 @@ def _is_torch_file(file: str | os.PathLike | BinaryIO) -> bool:
         return False
 
 
-def _recheck(points, fragment, labels, confidence, span, known, ranking, doubtful, reach, threshold):
-    """Labels and confidences of the `doubtful` fragments, checked against the other markers' rigid donors.
+def _recheck(fragments: Fragments, labelling: Labelling, ranking: np.ndarray, doubtful: np.ndarray,
+             reach: float, threshold: float) -> Labelling:
+    """The labelling with the `doubtful` fragments checked against the other markers' rigid donors.
 
-    With the fragment left out of `known` (the labelled trajectories), the donors of its own
-    label and of every label free over its span carry each across the fragment's frames;
-    the label carried closest wins, if it costs at most `threshold`. With no rigid support
-    the label stays. `known` is updated; `ranking` ranks each marker's donors.
+    With the fragment left out of the labelled trajectories, the donors (`ranking`, see
+    `fill.rigid_donors`) of its own label and of every label free over its span carry each
+    across the fragment's frames; the label carried closest wins, if it costs at most
+    `threshold`. With no rigid support the label stays.
     """
-    labels, confidence = labels.copy(), confidence.copy()
+    points, ids, span = fragments.points, fragments.ids, fragments.spans
+    labels, confidence = labelling.labels.copy(), labelling.confidence.copy()
+    known = fragments.trajectories(labelling, len(ranking))
     for f in np.flatnonzero(doubtful):
         own, start, stop = labels[f], span[f, 0], span[f, 1] + 1
-        frames, slots = np.nonzero(fragment[start:stop] == f)
+        frames, slots = np.nonzero(ids[start:stop] == f)
         pick = np.linspace(0, len(frames) - 1, min(len(frames), 20)).astype(int)  # a few frames suffice
         frames, slots = frames[pick] + start, slots[pick]
         taken = labels[(span[:, 0] < stop) & (span[:, 1] >= start) & (labels >= 0)]
@@ -457,38 +419,54 @@ def _recheck(points, fragment, labels, confidence, span, known, ranking, doubtfu
         if best != own and row[best] <= threshold:
             labels[f] = best
             confidence[f] = tracking.label_confidence(row, best, threshold)
-            whole = fragment == f
+            whole = ids == f
             known[whole.any(axis=1), own] = np.nan
             known[whole.any(axis=1), best] = points[whole]
-    return labels, confidence
+    return Labelling(labels, confidence)
 
 
-def _unlabelled(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray) -> np.ndarray:
+def _check_unsure(fragments: Fragments, labelling: Labelling, unsure: np.ndarray, ranking: np.ndarray,
+                  reach: float, threshold: float) -> Labelling:
+    """The labelling with the `unsure` fragments (not labelled at a seed frame: markers seen again
+    after a gap, ghosts, markers seen briefly) decided against where the labelled markers' rigid
+    donors carry each missing marker. Without such support they stay unlabelled, since a wrong
+    label costs more than a missing one."""
+    if not unsure.any():
+        return labelling
+    in_unsure = unsure[fragments.ids] & (fragments.ids >= 0)
+    near = fill.rigid_predictions(fragments.trajectories(labelling, len(ranking)), in_unsure.any(axis=1), ranking)
+    costs = tracking.fragment_costs(fragments, near, reach, unsure)
+    return tracking.assign_labels(costs, fragments, [], threshold, unsure, labelling)
+
+
+def _far(labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
+    """Frames `[F]` where a measured label lies farther than `reach` from the network's estimate."""
+    far = ((labelled - estimates) ** 2).sum(axis=-1) > reach**2
+    return (far & ~filled).any(axis=1)
+
+
+def _unlabelled(fragments: Fragments, labelling: Labelling) -> np.ndarray:
     """The points of unlabelled fragments `[F, U, 3]`, packed into as few columns as never overlap."""
-    column = _pack(span, labels < 0)
-    frames, slots = np.nonzero(fragment >= 0)
-    keep = labels[fragment[frames, slots]] < 0
+    points, ids, span, labels = fragments.points, fragments.ids, fragments.spans, labelling.labels
+    column = np.full(len(span), -1)
+    column[labels < 0] = pack(span[labels < 0, 0], span[labels < 0, 1] + 1)
+    frames, slots = np.nonzero(ids >= 0)
+    keep = labels[ids[frames, slots]] < 0
     extra = np.full((len(points), int(column.max()) + 1 if (column >= 0).any() else 0, 3), np.nan)
-    extra[frames[keep], column[fragment[frames[keep], slots[keep]]]] = points[frames[keep], slots[keep]]
+    extra[frames[keep], column[ids[frames[keep], slots[keep]]]] = points[frames[keep], slots[keep]]
     return extra
 
 
-def _low_confidence(fragment: np.ndarray, labels: np.ndarray, confidence: np.ndarray, level: float) -> np.ndarray:
+def _low_confidence(fragments: Fragments, labelling: Labelling, level: float) -> np.ndarray:
     """Frames `[F]` holding a labelled fragment whose confidence is below `level`."""
-    doubtful = (labels >= 0) & (confidence < level)
-    return (np.where(fragment >= 0, doubtful[np.maximum(fragment, 0)], False)).any(axis=1)
+    doubtful = (labelling.labels >= 0) & (labelling.confidence < level)
+    ids = fragments.ids
+    return np.where(ids >= 0, doubtful[np.maximum(ids, 0)], False).any(axis=1)
 
 
-def _pack(span: np.ndarray, chosen: np.ndarray) -> np.ndarray:
-    """Columns for the chosen fragments so that none overlap in time (-1 for the others)."""
-    column = np.full(len(span), -1)
-    column[chosen] = pack(span[chosen, 0], span[chosen, 1] + 1)
-    return column
-
-
-def _ranges(flags: np.ndarray) -> list[list[int]]:
-    """Runs of True as `[[start, stop], ...]`, stop exclusive."""
-    return [[int(a), int(b)] for a, b in zip(*runs(flags))]
+def _ranges(flags: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of True as `[(start, stop), ...]`, stop exclusive."""
+    return [(int(a), int(b)) for a, b in zip(*runs(flags))]
 
 
 def _common_labels(trials: list[Trial]) -> list[str]:

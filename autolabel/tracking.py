@@ -1,6 +1,8 @@
 """Autotracking: fragments by frame-to-frame rectification, sections and seeds, fragment labels."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 from scipy.optimize import linear_sum_assignment
@@ -10,6 +12,79 @@ from autolabel.intervals import runs
 from autolabel.normalise import centroids
 
 UNREACHABLE = 1e9
+
+
+@dataclass(frozen=True)
+class Fragments:
+    """A capture's points `[F, N, 3]` joined into fragments: the fragment id of every slot
+    `[F, N]` (-1: no point) and every fragment's first and last frame `spans` `[fragments, 2]`."""
+
+    points: np.ndarray
+    ids: np.ndarray
+    spans: np.ndarray
+
+    def trajectories(self, labelling: "Labelling", n_markers: int) -> np.ndarray:
+        """Marker trajectories `[F, M, 3]` from the fragments' labels (NaN where a marker has no point)."""
+        return _trajectories(self.points, self.ids, labelling.labels, n_markers)
+
+
+@dataclass(frozen=True)
+class Labelling:
+    """A label for every fragment (-1: none) and how sure it is (0-1)."""
+
+    labels: np.ndarray
+    confidence: np.ndarray
+
+    def floored(self, level: float) -> "Labelling":
+        """The labelling without the labels whose confidence is below `level`."""
+        return Labelling(np.where(self.confidence >= level, self.labels, -1), self.confidence)
+
+
+@dataclass(frozen=True)
+class Seeding:
+    """The capture's sections (stop exclusive), each section's seed frame, and the frames
+    `trusted` `[F]` that are about as complete as the network's training frames."""
+
+    sections: list[tuple[int, int]]
+    seeds: list[int]
+    trusted: np.ndarray
+
+    def alive(self, fragments: Fragments, counts: np.ndarray) -> list[np.ndarray]:
+        """The fragments alive at each trusted seed, the fullest seed frame first."""
+        order = sorted((seed for seed in self.seeds if self.trusted[seed]), key=lambda seed: -counts[seed])
+        return [np.unique(fragments.ids[seed][fragments.ids[seed] >= 0]) for seed in order]
+
+
+def track(points: np.ndarray, estimates: np.ndarray, gate: float, margin: float) -> Fragments:
+    """The capture's fragments: `link` with `gate`, twice that for guessed motion."""
+    ids = link(points, estimates, gate, 2 * gate, margin)
+    return Fragments(points, ids, spans(ids))
+
+
+def seeding(counts: np.ndarray, n_markers: int, hide_fraction: float) -> Seeding:
+    """Sections at minima of the point count `[F]`, their seeds, and the trusted frames.
+
+    The network is trusted in frames with at least (1 - `hide_fraction`) of the markers' points,
+    the completeness it was trained on; if no seed is such a frame, in every frame.
+    """
+    parts = sections(counts)
+    seeds = [start + seed_frame(counts[start:stop], n_markers) for start, stop in parts]
+    trusted = counts >= (1 - hide_fraction) * n_markers
+    if not trusted[seeds].any():
+        trusted[:] = True
+    return Seeding(parts, seeds, trusted)
+
+
+def label_from_network(fragments: Fragments, costs: np.ndarray, seeds: Seeding, counts: np.ndarray,
+                       sure_frames: float, threshold: float) -> Labelling:
+    """The first labelling, from the network's estimates alone (`costs`, see `fragment_costs`).
+
+    The fragments alive at the trusted seeds are assigned there; then the fragments seen in at
+    least `sure_frames` trusted frames, longest first (`assign_labels`).
+    """
+    in_trusted = fragments.ids[seeds.trusted]
+    seen = np.bincount(in_trusted[in_trusted >= 0], minlength=len(fragments.spans))
+    return assign_labels(costs, fragments, seeds.alive(fragments, counts), threshold, seen >= sure_frames)
 
 
 def link(points: np.ndarray, estimates: np.ndarray, gate: float, guess_gate: float, margin: float) -> np.ndarray:
@@ -205,16 +280,15 @@ def _squared(a, b):  # pragma: no cover - compiled
     return (a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2
 
 
-def fragment_costs(points: np.ndarray, fragment: np.ndarray, estimates: np.ndarray, reach: float,
+def fragment_costs(fragments: Fragments, estimates: np.ndarray, reach: float,
                    among: np.ndarray | None = None) -> np.ndarray:
     """Mean cost `[fragments, M]` of giving each fragment each label: min(d/reach, 1)^2 per frame.
 
     `d` is the distance to the marker's estimate; a frame where the estimate is NaN (nothing
     known) costs 1. With `among` (a mask of fragments), the others are skipped (cost 0).
     """
-    n_fragments = int(fragment.max()) + 1
-    among = np.ones(n_fragments, dtype=bool) if among is None else among
-    return _fragment_costs(points, fragment, estimates, reach, among)
+    among = np.ones(len(fragments.spans), dtype=bool) if among is None else among
+    return _fragment_costs(fragments.points, fragments.ids, estimates, reach, among)
 
 
 @njit(cache=True)
@@ -262,11 +336,6 @@ def _mean_clipped(points, targets, scale):  # pragma: no cover - compiled
 def _clipped(scaled):  # pragma: no cover - compiled
     """The cost of one point at squared distance `scaled` (in units of reach^2): at most 1."""
     return min(scaled, 1.0)
-
-
-def trajectories(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
-    """Marker trajectories `[F, M, 3]` from the fragments' labels (NaN where a marker has no point)."""
-    return _trajectories(points, fragment, labels, n_markers)
 
 
 @njit(cache=True)
@@ -322,22 +391,23 @@ def seed_frame(counts: np.ndarray, n_markers: int) -> int:
     return int((starts[best] + stops[best] - 1) // 2)
 
 
-def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], n_frames: int,
-                  threshold: float, among: np.ndarray, fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def assign_labels(costs: np.ndarray, fragments: Fragments, seeds: list[np.ndarray], threshold: float,
+                  among: np.ndarray, fixed: Labelling | None = None) -> Labelling:
     """A label for every fragment (-1: none), with no label on two fragments at once, and its confidence.
 
-    Only the fragments `among` (a mask) are decided. Fragments with a `fixed` label (>= 0)
-    keep it and hold it against the others. Then, at each seed frame, the fragments
+    Only the fragments `among` (a mask) are decided. Fragments labelled in `fixed` keep their
+    label and confidence and hold the label against the others. Then, at each seed frame, the fragments
     alive there are assigned optimally (Hungarian); then every other fragment, longest first,
     takes its cheapest label free over its whole span. A fragment whose cheapest free label
     costs more than `threshold` stays unlabelled. Confidence is 1 - cost / (next free cost),
     the next free cost being at most `threshold`.
     """
     n_fragments, n_markers = costs.shape
-    label = np.full(n_fragments, -1) if fixed is None else fixed.copy()
-    confidence = np.zeros(n_fragments)
+    span = fragments.spans
+    label = np.full(n_fragments, -1) if fixed is None else fixed.labels.copy()
+    confidence = np.zeros(n_fragments) if fixed is None else np.where(label >= 0, fixed.confidence, 0.0)
     decided = (label >= 0) | ~among
-    occupied = np.zeros((n_markers, n_frames), dtype=bool)
+    occupied = np.zeros((n_markers, len(fragments.points)), dtype=bool)
 
     def free(f: int) -> np.ndarray:
         return ~occupied[:, span[f, 0] : span[f, 1] + 1].any(axis=1)
@@ -349,7 +419,6 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
 
     for f in np.flatnonzero(label >= 0):
         occupied[label[f], span[f, 0] : span[f, 1] + 1] = True
-        confidence[f] = 1.0
     for alive in seeds:
         todo = alive[~decided[alive]]
         if not len(todo):
@@ -369,7 +438,7 @@ def assign_labels(costs: np.ndarray, span: np.ndarray, seeds: list[np.ndarray], 
         m = int(np.argmin(cost))
         if cost[m] <= threshold:
             take(f, m, cost)
-    return label, confidence
+    return Labelling(label, confidence)
 
 
 def label_confidence(row: np.ndarray, m: int, threshold: float) -> float:
@@ -386,8 +455,8 @@ SWAP_CLEAR = 0.5  # a swap must halve the misfit: an even trade keeps the labels
 SWAP_SAMPLE = 200  # frames of the estimates whose median distance decides who are neighbours
 
 
-def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, span: np.ndarray,
-                 estimates: np.ndarray, near: float = SWAP_NEAR, clear: float = SWAP_CLEAR) -> np.ndarray:
+def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarray,
+                 near: float = SWAP_NEAR, clear: float = SWAP_CLEAR) -> Labelling:
     """Swap two markers' labels where the swap explains their relative position better.
 
     The network may misplace two neighbours (markers of one cluster, or a left and a right
@@ -395,11 +464,11 @@ def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, s
     For every two markers whose estimates lie within `near` mm, the fragments carrying either
     label form blocks of overlapping time; in each block, the differences of their points are
     compared with the differences of the two estimates, as labelled and swapped, and the
-    labels are swapped when that costs less than `clear` times as much. Returns new labels.
+    labels are swapped when that costs less than `clear` times as much.
     """
-    labels = labels.copy()
-    tracks = trajectories(points, fragment, labels, estimates.shape[1])
-    sample = estimates[:: max(1, len(points) // SWAP_SAMPLE)]
+    labels, span = labelling.labels.copy(), fragments.spans
+    tracks = fragments.trajectories(labelling, estimates.shape[1])
+    sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
     spread = np.median(np.sqrt(squared_distances(sample, sample)), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
         for block in _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
@@ -408,7 +477,7 @@ def repair_swaps(points: np.ndarray, fragment: np.ndarray, labels: np.ndarray, s
             if swapped < clear * direct:
                 labels[block] = np.where(labels[block] == a, b, a)
                 tracks[start:stop, [a, b]] = tracks[start:stop, [b, a]]
-    return labels
+    return Labelling(labels, labelling.confidence)
 
 
 @njit(cache=True)

@@ -198,14 +198,15 @@ def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
     trial = running("subject04", 4)
     capture, truth = simulate_capture(trial, model.markers_, seed=10)
     estimates, _ = model.estimate(capture.points, 1)
-    fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
-    span = tracking.spans(fragment)
-    true_labels = _true_labels(capture.points, truth, fragment, span)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
     a, b = model.markers_.index("RTB2"), model.markers_.index("RTB3")
     swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
-    repaired = tracking.repair_swaps(capture.points, fragment, swapped, span, estimates)
-    assert np.array_equal(repaired, true_labels)
-    assert np.array_equal(tracking.repair_swaps(capture.points, fragment, true_labels, span, estimates), true_labels)
+    unsure = np.zeros(len(true_labels))
+    repaired = tracking.repair_swaps(fragments, tracking.Labelling(swapped, unsure), estimates)
+    assert np.array_equal(repaired.labels, true_labels)
+    kept = tracking.repair_swaps(fragments, tracking.Labelling(true_labels, unsure), estimates)
+    assert np.array_equal(kept.labels, true_labels)
 
 
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
@@ -218,15 +219,13 @@ def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     hidden = dataclasses.replace(trial, labels=model.markers_, points=points)
     capture, truth = simulate_capture(hidden, model.markers_, seed=11)
     estimates, _ = model.estimate(capture.points, 1)
-    fragment = tracking.link(capture.points, estimates, 35.0, 70.0, 4.0)
-    span = tracking.spans(fragment)
-    true_labels = _true_labels(capture.points, truth, fragment, span)
-    again = (true_labels == a) & (span[:, 0] >= 110)
-    wrong = np.where(again, b, true_labels)
-    known = tracking.trajectories(capture.points, fragment, wrong, len(model.markers_))
-    labels, confidence = _recheck(capture.points, fragment, wrong, np.zeros(len(span)), span, known,
-                                  rigid_donors(known), again, 45.0, 0.8)
-    assert again.sum() == 1 and np.array_equal(labels, true_labels) and confidence[again][0] > 0
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    again = (true_labels == a) & (fragments.spans[:, 0] >= 110)
+    wrong = tracking.Labelling(np.where(again, b, true_labels), np.zeros(len(true_labels)))
+    ranking = rigid_donors(fragments.trajectories(wrong, len(model.markers_)))
+    rechecked = _recheck(fragments, wrong, ranking, again, 45.0, 0.8)
+    assert again.sum() == 1 and np.array_equal(rechecked.labels, true_labels) and rechecked.confidence[again][0] > 0
 
 
 def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, span: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ import numpy as np
 from sqlalchemy import select
 
 from autolabel import read_trial
+from autolabel.report import Report
 from service.blobs import service as blobs
 from service.deps import (CaptureDep, DbSession, KeyFirst, Limit, MarkerSetDep, Offset, Operator,
                           Reader, SessionDep)
@@ -145,7 +146,7 @@ def _attachment(name: str) -> str:
 
 
 @router.get("/captures/{capture_id}/report")
-def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> dict:
+def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> Report:
     """The latest labelling report: per marker how much was labelled and filled, sections."""
     return _result(session, capture).report
 
@@ -171,7 +172,7 @@ def marker_count_plot(key: Reader, capture: CaptureDep, session: DbSession):
     return Response(_plot(report, capture.file_name), media_type="image/png")
 
 
-def _plot(report: dict, title: str) -> bytes:
+def _plot(report: Report, title: str) -> bytes:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
