@@ -8,13 +8,16 @@ reads it back, so that the metres path of the readers is exercised too.
 from __future__ import annotations
 
 import dataclasses
+import io
 import warnings
 from dataclasses import dataclass
 
+import c3d
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
 from autolabel.fill import carried, fill_gaps, regressed, rigid_donors, spline_fill, spline_frames
+from autolabel.io import read_trial, trial_bytes
 from autolabel.intervals import pack
 from autolabel.normalise import centroids, detect_vertical, rotation
 from autolabel.trial import Trial
@@ -145,26 +148,21 @@ def simulate_capture(trial: Trial, markers: list[str], **options) -> tuple[Trial
 
 def in_metres(capture: Trial, file_format: str) -> Trial:
     """The capture after a round trip through a TRC or C3D file whose units are metres."""
-    import io
-
-    import c3d
-
-    from autolabel.io import read_trial, trial_bytes
-
     name = f"capture.{file_format}"
-    metres = dataclasses.replace(capture, points=capture.points / 1000.0, name=name)
     if file_format == "trc":
+        metres = dataclasses.replace(capture, points=capture.points / 1000.0, name=name)
         head, body = trial_bytes(metres, "trc").split(b"\nFrame#", 1)
-        data = head.replace(b"\tmm\t", b"\tm\t") + b"\nFrame#" + body
+        data = head.replace(b"\tmm\t", b"\tm\t", 1) + b"\nFrame#" + body
     elif file_format == "c3d":
+        # The writer keeps the units of the trial's source file: an empty one in metres.
         writer = c3d.Writer(point_rate=capture.rate, point_units="m   ")
         writer.add_frames([(np.zeros((capture.points.shape[1], 5)), np.zeros((0, 0)))] * capture.n_frames)
         writer.set_point_labels(capture.labels)
-        empty = io.BytesIO()
+        source = io.BytesIO()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "no analog data"
-            writer.write(empty)
-        data = trial_bytes(dataclasses.replace(capture, source=empty.getvalue()), "c3d")
+            writer.write(source)
+        data = trial_bytes(dataclasses.replace(capture, source=source.getvalue()), "c3d")
     else:
         raise ValueError(f"unknown file format {file_format!r} (expected 'trc' or 'c3d')")
     return dataclasses.replace(read_trial(name, data), name=capture.name, subject=capture.subject,
@@ -203,9 +201,9 @@ def occlude(points: np.ndarray, groups: list[list[int]], rate: float, longest: f
 def merged(points: np.ndarray) -> np.ndarray:
     """Markers closer than `MERGE_DISTANCE` are seen as one point midway between them: both are
     hidden (in place) and the merged points are returned, one column per pair `[F, P, 3]`."""
-    diff = points[:, :, None] - points[:, None]
+    square = np.einsum("fik,fik->fi", points, points)
     with np.errstate(invalid="ignore"):
-        close = np.einsum("fijk,fijk->fij", diff, diff) < MERGE_DISTANCE**2
+        close = square[:, :, None] + square[:, None] - 2 * np.einsum("fik,fjk->fij", points, points) < MERGE_DISTANCE**2
     close &= np.triu(np.ones(close.shape[1:], bool), 1)
     pairs = np.argwhere(close.any(axis=0))
     out = np.full((len(points), len(pairs), 3), np.nan)
