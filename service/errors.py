@@ -57,9 +57,13 @@ def problems(*codes: int) -> dict[int | str, dict[str, Any]]:
 
 
 def document_problems(schema: dict[str, Any]) -> dict[str, Any]:
-    """Move the problem responses of an OpenAPI schema to `application/problem+json`."""
+    """Move the problem responses of an OpenAPI schema to `application/problem+json`; every
+    operation that has problems may also answer 503 (the database unavailable)."""
     reference = {"$ref": "#/components/schemas/ProblemDetail"}
     for operation in (op for path in schema["paths"].values() for op in path.values()):
+        if any(code != "503" and code.startswith(("4", "5")) for code in operation.get("responses", {})):
+            operation["responses"].setdefault("503", {
+                "description": _MEANINGS[503], "content": {"application/json": {"schema": reference}}})
         for response in operation.get("responses", {}).values():
             content = response.get("content", {})
             if content.get("application/json", {}).get("schema") == reference:

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from service.db import Timeouts
+
 from autolabel.trial import Limits
 
 
@@ -13,13 +15,13 @@ class Settings(BaseSettings):
 
     database_url: str = "sqlite:///./data/autolabel.db"
     """SQLAlchemy URL; production uses `postgresql+psycopg://user:pass@host/db`."""
-    sqlite_busy_timeout_seconds: float = 30.0
+    sqlite_busy_timeout_seconds: float = Timeouts.lock
     """How long SQLite waits for another writer before giving up."""
-    database_connect_timeout_seconds: float = 5.0
+    database_connect_timeout_seconds: float = Timeouts.connect
     """How long opening a PostgreSQL connection may take."""
-    database_pool_timeout_seconds: float = 10.0
+    database_pool_timeout_seconds: float = Timeouts.pool
     """How long a request or job waits for a free pooled connection."""
-    database_statement_timeout_seconds: float = 30.0
+    database_statement_timeout_seconds: float = Timeouts.statement
     """Longest PostgreSQL statement; a server that does not answer for a few seconds more
     counts as gone (its connection is closed)."""
     database_retry_after_seconds: int = 5

@@ -81,10 +81,10 @@ def create(session: Session, fields: dict[str, Any], min_interval: timedelta) ->
 
 
 def update(schedule: Schedule, changes: dict[str, Any], min_interval: timedelta) -> None:
-    """Change a schedule's fields, `check`ing a changed cron or time zone. A new time, or
-    enabling it again, counts from now, so that no past fire time runs."""
+    """Change a schedule's fields, `check`ing the cron when it changes or is enabled. A new
+    time, or enabling it again, counts from now, so that no past fire time runs."""
     now = utcnow()
-    if {"cron", "timezone"} & changes.keys():
+    if {"cron", "timezone"} & changes.keys() or changes.get("enabled"):
         check(changes.get("cron", schedule.cron), changes.get("timezone", schedule.timezone),
               min_interval, now)
     if {"cron", "timezone"} & changes.keys() or changes.get("enabled") and not schedule.enabled:
