@@ -33,7 +33,12 @@ GHOST_SPREAD = 60.0  # mm, standard deviation about the marker
 # The heading search (estimate). Headings are tried every 30 degrees: the network is trained
 # within heading_jitter (20) of the reference heading, so one candidate lies well inside that.
 HEADING_STEP = 30.0  # degrees
-HEADING_FRAMES = 120  # frames, spread over the capture, that judge a heading: enough for a stable mean
+# Frames, spread over the capture, that judge each candidate heading. Neighbouring candidates
+# often fit about equally (both lie within the training's heading jitter) and the corrections
+# below bring either to the same heading: with 40 frames, 1 of 24 simulated captures picked the
+# neighbour of the 120-frame choice, and its labels and points came out the same (with 20: 3).
+SEARCH_FRAMES = 40
+HEADING_FRAMES = 120  # frames, spread over the capture, whose mean shape corrects the heading found
 HEADING_CORRECTIONS = 3  # Procrustes corrections after the search; the second and third change little
 MISFIT_CLIP = 150.0  # mm: a point or estimate farther than this from any other counts this much
 BOX_FRAMES = 2000  # frames, spread over the capture, whose quantiles bound the sensor box
@@ -219,13 +224,13 @@ class Labeller(TrainingParams):
         centre = centroids(points)
         centred = points - centre[:, None]
         frames = np.flatnonzero(~np.isnan(centre[:, 0]))
-        sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), HEADING_FRAMES)).astype(int)]]
-        box_sample = centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), BOX_FRAMES)).astype(int)]]
+        spread = lambda n: centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), n)).astype(int)]]  # noqa: E731
+        search, sample, box_sample = spread(SEARCH_FRAMES), spread(HEADING_FRAMES), spread(BOX_FRAMES)
 
         def misfit(heading: float) -> float:
             turn = rotation(vertical, heading)
-            est = self._predict(sample, turn, *box(sample @ turn, self.box_quantile))
-            d = np.sqrt(fill.squared_distances(est, sample))  # [F, M, N]
+            est = self._predict(search, turn, *box(search @ turn, self.box_quantile))
+            d = np.sqrt(fill.squared_distances(est, search))  # [F, M, N]
             d = np.minimum(np.nan_to_num(d, nan=MISFIT_CLIP), MISFIT_CLIP)
             return float(d.min(axis=2).mean() + d.min(axis=1).mean())
 
