@@ -97,7 +97,7 @@ def loso(name: str) -> tuple[list[str], dict[str, Loso]]:
     markers = [m for m in trials[0].labels if m not in left_out and all(m in t.labels for t in trials)]
 
     def progress(fraction: float, message: str) -> None:
-        if message.endswith("training epoch 1/60") or "epoch" not in message:
+        if "epoch" not in message or "epoch 1/" in message:
             print(f"  {name}: {fraction:4.0%} {message}", flush=True)
 
     return markers, leave_one_subject_out(groups, {"markers": markers}, conditions, progress=progress)
