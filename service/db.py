@@ -1,6 +1,7 @@
 """Database plumbing: the declarative base, engines for SQLite and PostgreSQL, and migrations."""
 from __future__ import annotations
 
+import functools
 import math
 import uuid
 from collections.abc import Iterator
@@ -10,7 +11,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import psycopg
 from sqlalchemy import JSON, CheckConstraint, DateTime, Engine, MetaData, create_engine, event, make_url, text
 from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.exc import OperationalError
@@ -137,19 +137,25 @@ def unavailable(error: BaseException) -> bool:
     return code is None or code & 0xFF in SQLITE_UNAVAILABLE
 
 
-class _BoundedConnection(psycopg.Connection):
-    """A psycopg connection that gives up on a server that does not answer in time: the
-    connection is closed, so that the pool drops it, and `OperationalError` raised."""
+@functools.cache
+def _bounded_connection() -> type:
+    """psycopg's connection class, made to give up on a server that does not answer in time:
+    the connection is closed, so that the pool drops it, and `OperationalError` raised.
+    (Imported here, so that SQLite processes never import psycopg.)"""
+    import psycopg
 
-    reply_timeout: float | None = None
+    class BoundedConnection(psycopg.Connection):
+        reply_timeout: float | None = None
 
-    def wait(self, gen, *args, timeout=None, **kwargs):
-        try:
-            return super().wait(gen, *args, timeout=timeout or self.reply_timeout, **kwargs)
-        except psycopg.errors._WaitTimeout:  # psycopg's own, raised only for `timeout`
-            self.pgconn.finish()
-            raise psycopg.OperationalError(
-                f"the database server did not answer within {self.reply_timeout:g} s") from None
+        def wait(self, gen, *args, timeout=None, **kwargs):
+            try:
+                return super().wait(gen, *args, timeout=timeout or self.reply_timeout, **kwargs)
+            except psycopg.errors._WaitTimeout:  # psycopg's own, raised only for `timeout`
+                self.pgconn.finish()
+                raise psycopg.OperationalError(
+                    f"the database server did not answer within {self.reply_timeout:g} s") from None
+
+    return BoundedConnection
 
 
 def _postgresql_connect(timeouts: Timeouts):
@@ -158,7 +164,7 @@ def _postgresql_connect(timeouts: Timeouts):
         if timeouts.statement is not None:
             limit = f"-c statement_timeout={round(timeouts.statement * 1000)}"
             cparams["options"] = f"{cparams.get('options', '')} {limit}".strip()
-        connection = _BoundedConnection.connect(*cargs, **cparams)
+        connection = _bounded_connection().connect(*cargs, **cparams)
         if timeouts.statement is not None:
             connection.reply_timeout = timeouts.statement + REPLY_MARGIN
         return connection
