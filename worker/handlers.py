@@ -18,7 +18,7 @@ from typing import Any
 
 from sqlalchemy import select
 
-from autolabel import Labeller, read_trial, trial_bytes
+from autolabel import LabelOptions, Labeller, read_trial, trial_bytes
 from autolabel.evaluation import by_subject, leave_one_subject_out
 from service.blobs import service as blobs
 from service.db import Database
@@ -132,8 +132,8 @@ def _span(progress: Callable[[float, str], None], start: float, stop: float):
 
 @handles("label")
 def label(context: JobContext) -> Save:
-    """Label a capture: payload `capture_id`, and `model_version_id` (default: the marker set's
-    production version when the job starts)."""
+    """Label a capture: payload `capture_id`, `model_version_id` (default: the marker set's
+    production version when the job starts) and `options` (`autolabel.LabelOptions`' fields)."""
     payload = context.payload
     with context.db.transaction() as session:
         capture = session.get(Capture, payload["capture_id"])
@@ -148,7 +148,8 @@ def label(context: JobContext) -> Save:
             raise JobError(f"marker set {marker_set_id} has no such model: train one first")
         data = blobs.read(session, capture.blob_sha256)
     model = _model(context.db, version.artifact_sha256)
-    labelled, report = model.label(read_trial(capture.file_name, data), progress=context.progress)
+    options = LabelOptions(**payload.get("options", {}))
+    labelled, report = model.label(read_trial(capture.file_name, data), progress=context.progress, options=options)
     output = trial_bytes(labelled, "c3d")
 
     def save(session) -> dict[str, Any]:
