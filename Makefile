@@ -5,7 +5,18 @@ export AUTOLABEL_TEST_POSTGRES_URL ?= postgresql+psycopg://postgres@127.0.0.1:54
 # The browser test drives Debian's chromium (tests/test_ui.py reads the same variable).
 export AUTOLABEL_TEST_CHROMIUM ?= /usr/bin/chromium
 PIP_FLAGS := -c constraints.txt $(if $(wildcard /opt/wheels),--find-links /opt/wheels)
-CHROMIUM_INSTALL := apt-get update && apt-get install -y --no-install-recommends chromium
+
+# $(call debian,PROGRAM,PACKAGES): PROGRAM (a command or a path) is there, or PACKAGES are
+# installed with apt where this runs as root; otherwise the error is the command to run.
+define debian
+@command -v $(1) >/dev/null || { \
+  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+    apt-get update && apt-get install -y --no-install-recommends $(2); \
+  else \
+    echo "$(1) is missing: run  sudo apt-get update && sudo apt-get install -y --no-install-recommends $(2)" >&2; \
+    exit 1; \
+  fi; }
+endef
 
 .PHONY: install chromium test bench run
 
@@ -17,15 +28,13 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 
 # npm ci writes node_modules/.package-lock.json: three.js and the browser driver, as locked.
 node_modules/.package-lock.json: package-lock.json
+	$(call debian,npm,nodejs npm)
 	npm ci --no-audit --no-fund
 
 install: $(VENV)/.installed node_modules/.package-lock.json
 
-# Installed with apt where this runs as root; otherwise the command to run is the error.
 chromium:
-	@test -x "$(AUTOLABEL_TEST_CHROMIUM)" || { \
-	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then $(CHROMIUM_INSTALL); \
-	  else echo "$(AUTOLABEL_TEST_CHROMIUM) is missing: run  sudo sh -c '$(CHROMIUM_INSTALL)'" >&2; exit 1; fi; }
+	$(call debian,$(AUTOLABEL_TEST_CHROMIUM),chromium)
 
 test: install chromium
 	$(PY) -m pytest -q
