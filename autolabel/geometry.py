@@ -8,10 +8,11 @@ geometry disposes.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import combinations
 
 import numpy as np
 
-from autolabel.tracking import Fragments, Labelling
+from autolabel.tracking import Fragments, Labelling, overlapping_blocks
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
@@ -19,17 +20,24 @@ PARTNERS = 8  # rigid partners kept per marker, the steadiest first
 SAMPLE = 400  # training frames per trial that the pairs are measured on
 CLIP = 9.0  # a check's cost is its squared z-score, clipped at 3 sd so that one outlier cannot dominate
 MIN_CHECKS = 3  # a fragment is judged on at least this many (frame, partner) distances
+HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume is at least this
+FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahedra keep their handedness
+VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
 
 
 @dataclass(frozen=True)
 class Geometry:
     """Each marker's rigid partners `[M, K]` (-1: none), their mean distance, its spread between
-    training subjects and within a trial (mm)."""
+    training subjects and within a trial (mm); and tetrahedra `[T, 4]` of mutually rigid
+    markers with their handedness `[T]` (+1 or -1, see `volumes`), the same in every training
+    trial: a cluster plate's front and back."""
 
     partners: np.ndarray
     distance: np.ndarray
     between: np.ndarray
     within: np.ndarray
+    tetrahedra: np.ndarray
+    handedness: np.ndarray
 
     def prior(self, scale: float = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale`, with a
@@ -57,21 +65,53 @@ def learn(trials: list[np.ndarray]) -> Geometry:
             spreads.append(np.nanstd(d, axis=0))
     means, spreads = np.array(means), np.array(spreads)
     # medians over trials, so that one trial with a labelling error cannot hide a rigid pair
-    worst = np.median(np.where(np.isnan(spreads), np.inf, spreads), axis=0)
+    spread = np.median(np.where(np.isnan(spreads), np.inf, spreads), axis=0)
     mean = np.nanmedian(means, axis=0)
-    rigid = (worst <= RIGID_SPREAD) & (mean <= MAX_DISTANCE)
+    rigid = (spread <= RIGID_SPREAD) & (mean <= MAX_DISTANCE)
     np.fill_diagonal(rigid, False)
     n = len(mean)
     partners = np.full((n, PARTNERS), -1)
     for m in range(n):
         steady = np.flatnonzero(rigid[m])
-        steady = steady[np.argsort(worst[m, steady], kind="stable")][:PARTNERS]
+        steady = steady[np.argsort(spread[m, steady], kind="stable")][:PARTNERS]
         partners[m, : len(steady)] = steady
     rows = np.arange(n)[:, None]
     take = lambda a: np.where(partners >= 0, a[rows, np.maximum(partners, 0)], np.nan)  # noqa: E731
     between = np.nanstd(means, axis=0) if len(means) > 1 else np.zeros_like(mean)
     within = np.sqrt(np.nanmean(spreads**2, axis=0))
-    return Geometry(partners, take(mean), np.maximum(take(between), 5.0), np.maximum(take(within), 1.0))
+    tetrahedra, handedness = _handed(trials, partners, rigid)
+    return Geometry(partners, take(mean), np.maximum(take(between), 5.0), np.maximum(take(within), 1.0),
+                    tetrahedra, handedness)
+
+
+def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
+    """Normalised signed volumes `[F, T]` of tetrahedra `[T, 4]` (a, b, c, d) in `[F, M, 3]`:
+    det(b - a, c - a, d - a) / (|b - a| |c - a| |d - a|), in [-1, 1]; NaN where one is missing."""
+    a, b, c, d = (points[:, tetrahedra[:, k]] for k in range(4))
+    u, v, w = b - a, c - a, d - a
+    det = np.einsum("ftk,ftk->ft", np.cross(u, v), w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return det / (np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1) * np.linalg.norm(w, axis=-1))
+
+
+def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tetrahedra of a marker and three of its partners, all mutually rigid, whose handedness is
+    clear (|volume| >= HANDED) and the same in every training trial that has them (two at least)."""
+    found = set()
+    for m, row in enumerate(partners):
+        for b, c, d in combinations(row[row >= 0], 3):
+            if rigid[b, c] and rigid[b, d] and rigid[c, d]:
+                found.add(tuple(sorted((m, int(b), int(c), int(d)))))
+    tetrahedra = np.array(sorted(found), dtype=np.int64).reshape(-1, 4)
+    with np.errstate(invalid="ignore"):
+        medians = np.array([np.nanmedian(volumes(points[:: max(1, len(points) // SAMPLE)], tetrahedra), axis=0)
+                            for points in trials]).reshape(len(trials), len(tetrahedra))
+    seen = ~np.isnan(medians)
+    sign = np.sign(np.nan_to_num(medians))
+    clear = np.where(seen, np.abs(np.nan_to_num(medians)) >= HANDED, True).all(axis=0)
+    agreed = (np.abs(np.where(seen, sign, 0).sum(axis=0)) == seen.sum(axis=0)) & (seen.sum(axis=0) >= 2)
+    keep = clear & agreed
+    return tetrahedra[keep], np.where(seen, sign, 0).sum(axis=0)[keep].clip(-1, 1).astype(np.int64)
 
 
 def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
@@ -170,7 +210,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     passes to that one. Then the pairs are calibrated to this subject, and a fragment whose
     label breaks them takes a free label that fits, or none; an unlabelled fragment takes the
     one free label that fits it, when the network finds it plausible (cost within `reject`).
-    A labelled fragment's confidence falls with its misfit.
+    Where the geometry can judge a labelled fragment, its fit is the fragment's confidence.
     """
     labels, confidence, span = labelling.labels.copy(), labelling.confidence.copy(), fragments.spans
     state = Labelled(fragments, labels, geometry.partners.shape[0])
@@ -187,6 +227,15 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         if m >= 0:
             state.put(f, m)
 
+    for a, b in _handed_pairs(geometry):  # a whole-trial swap keeps every distance but flips handedness
+        members = np.flatnonzero((labels == a) | (labels == b))
+        for block in overlapping_blocks(span, members):
+            if _flipped(state, geometry, a, b, span[block, 0].min(), span[block, 1].max() + 1):
+                for f in block:
+                    state.take(f, int(labels[f]))
+                labels[block] = np.where(labels[block] == a, b, a)
+                for f in block:
+                    state.put(f, int(labels[f]))
     own_subject = calibrate(geometry, state.tracks)
     ratio = own_subject.distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
@@ -221,7 +270,6 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         if f >= 0:
             move(f, -1)
         move(g, m)
-    placed = set()
     for _ in range(2):
         reference = calibrate(geometry, state.tracks)
         for f in np.argsort(-length, kind="stable"):
@@ -234,12 +282,13 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
             best = _best_label(state, f, reference, costs[f], reject, free)
             if best is not None:
                 move(f, best)
-                placed.add(int(f))
         reference = calibrate(geometry, state.tracks)
     for f in np.flatnonzero(labels >= 0):
         cost, n = state.misfit(f, int(labels[f]), reference)
-        fit = float(np.clip(1 - cost / BAD, 0, 1)) if n else confidence[f]
-        confidence[f] = fit if f in placed else min(confidence[f], fit)
+        if n and cost > BAD:  # it breaks the calibrated geometry still: better missing than wrong
+            move(f, -1)
+        elif n:  # where the geometry can judge, its fit is the confidence
+            confidence[f] = float(np.clip(1 - cost / BAD, 0, 1))
     return Labelling(labels, confidence)
 
 
@@ -255,3 +304,21 @@ def _best_label(state: Labelled, f: int, reference: Reference, costs: np.ndarray
     if fits and fits[0][0] <= GOOD and (len(fits) == 1 or fits[1][0] > BAD):
         return fits[0][1]
     return None
+
+
+def _handed_pairs(geometry: Geometry) -> list[tuple[int, int]]:
+    """The label pairs that share a tetrahedron of known handedness."""
+    pairs = {(int(t[i]), int(t[j])) for t in geometry.tetrahedra for i, j in combinations(range(4), 2)}
+    return sorted(pairs)
+
+
+def _flipped(state: Labelled, geometry: Geometry, a: int, b: int, start: int, stop: int) -> bool:
+    """Whether the tetrahedra holding labels a and b are mirrored over `[start, stop)`: a swap."""
+    both = np.flatnonzero((geometry.tetrahedra == a).any(axis=1) & (geometry.tetrahedra == b).any(axis=1))
+    frames = np.unique(np.linspace(start, stop - 1, min(stop - start, 100)).astype(int))
+    v = volumes(state.tracks[frames], geometry.tetrahedra[both])
+    judged = np.abs(np.nan_to_num(v)) >= HANDED / 2
+    if judged.sum() < VOTES:
+        return False
+    kept = (np.sign(v) == geometry.handedness[both])[judged]
+    return bool(kept.mean() <= FLIPPED)

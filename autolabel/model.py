@@ -296,13 +296,14 @@ class Labeller(TrainingParams):
                              options.near_reach, options.reject_cost)
         labelling = _check_unsure(fragments, labelling, ~sure, ranking, options.near_reach, options.reject_cost)
         # The network proposes; the subject's rigid geometry disposes.
-        labelling = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost)
-        labelling = labelling.floored(options.min_confidence)
+        decided = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost)
+        labelling = decided.floored(options.min_confidence)
         step(0.8, "filling gaps")
         measured = fragments.trajectories(labelling, n_markers)
         markers, filled, gap_report = fill.fill_gaps(measured, int(round(options.max_gap * trial.rate)),
                                                      fill.spline_frames(trial.rate), ranking)
-        doubtful = _far(markers, estimates, filled, options.reach) | _low_confidence(fragments, labelling,
+        # to review: labels far from the network's estimate, and labels given or left out in doubt
+        doubtful = _far(markers, estimates, filled, options.reach) | _low_confidence(fragments, decided,
                                                                                    options.review_confidence)
         report = Report(
             file=trial.name, frames=len(points), first_frame=trial.first_frame, rate=trial.rate,

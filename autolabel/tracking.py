@@ -471,7 +471,7 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
     sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
     spread = np.median(np.sqrt(squared_distances(sample, sample)), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
-        for block in _overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
+        for block in overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
             start, stop = span[block, 0].min(), span[block, 1].max() + 1
             direct, swapped = _pair_costs(tracks, estimates, a, b, start, stop)
             if swapped < clear * direct:
@@ -494,7 +494,7 @@ def _pair_costs(tracks, estimates, a, b, start, stop):  # pragma: no cover - com
     return direct, swapped
 
 
-def _overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
+def overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
     """The members (fragment ids) grouped into blocks whose spans chain together in time."""
     blocks: list[list[int]] = []
     end = -1
