@@ -8,17 +8,19 @@ own: per file, the growth of the peak resident size (reset before each file thro
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import random
 import re
 import struct
 import subprocess
 import sys
-import ctypes
 import time
 from pathlib import Path
 
 import numpy as np
+
+from autolabel.c3dio import _records
 
 SEED, PER_FORMAT = 14, 1100
 MAX_SECONDS, MAX_MB = 2.0, 200.0
@@ -41,8 +43,6 @@ TRC_ROWS = 60  # rows kept of each TRC base: its header and the first frames
 
 def _param_records(data: bytes) -> list[tuple[int, int]]:
     """(offset field, value start) of each parameter record of a C3D file."""
-    from autolabel.c3dio import _records
-
     return [(field, field + 4 + data[field + 3]) for _, field, group, _, _ in _records(data)[1] if group > 0]
 
 
