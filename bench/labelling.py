@@ -76,7 +76,7 @@ HARSH = {"profiles": "harsh"}
 NO_REFLECTIONS = {"profiles": tuple(p for p in PROFILES if p != "reflections")}
 DATASETS = {
     # name: (folder, trial files, labels left out of the model, capture conditions)
-    "running": (RUNNING, ["Run_*.trc"], [], {
+    "running": (RUNNING, ["Run_*.trc"], ["RTH2"], {
         "harsh": HARSH, "harsh without reflections": NO_REFLECTIONS,
         "as recorded, all points": {"as_recorded": True}}),
     "walking": (WALKING, ["*_C*.c3d"], ["L_FME", "R_FME", "L_TAM", "R_TAM"], {
@@ -85,8 +85,10 @@ DATASETS = {
     "opencap": (OPENCAP, ["*.trc"], ["R_HJC", "L_HJC", "R_HJC_reg", "L_HJC_reg"], {"harsh": HARSH}),
 }
 """Leave-one-subject-out cases: the model's markers are those every trial of the dataset holds,
-less the left-out labels (walking: its 4 medial markers, so that the 48-marker model meets them
-as recorded; opencap: its computed hip joint centres)."""
+less the left-out labels: running, RTH2, which some subjects of the study lack, for the 40 markers
+the data's README calls shared (subject04's Run_5 lacks LMT5), so that every trial holds 2 points
+or more outside the set; walking, its 4 medial markers, so that the 48-marker model meets them as
+recorded; opencap, its computed hip joint centres."""
 
 
 def loso(name: str) -> tuple[list[str], dict[str, Loso]]:
