@@ -83,7 +83,8 @@ def test_the_whole_flow(database_url, api, worker_pool, wait_for, running):
         assert report["frames"] == capture["frames"] and report["sections"]
         plot = reader.get(f"/captures/{capture['id']}/marker-count.png")
         assert plot.headers["content-type"] == "image/png" and plot.content[:8] == b"\x89PNG\r\n\x1a\n"
-    assert reader.get("/health").json() == {"status": "ok", "database": True, "workers": 2}
+    assert reader.get("/health").json() | {"free_disk_bytes": None} == {
+        "status": "ok", "database": True, "workers": 2, "free_disk_bytes": None, "problem": None}
 
     # lineage: the labelled capture -> its model version -> the trials and their hashes
     first = reader.get(f"/captures/{session['captures'][0]['id']}").json()
