@@ -22,6 +22,9 @@ class Limits:
     """Frames × points (about 0.5 GB of positions)."""
     max_rate: float = 100_000.0
     """Frames per second."""
+    max_coordinate: float = 1e6
+    """Largest magnitude of a coordinate in mm (a kilometre); beyond it, infinity included, a
+    value is refused."""
 
     def check_size(self, name: str, frames: int, points: int) -> None:
         """Raise TrialError if `frames` × `points` (as the file declares them) exceed the limits."""
@@ -34,17 +37,18 @@ class Limits:
                              f"{self.max_samples:,} samples")
 
     def check_values(self, trial: Trial) -> None:
-        """Raise TrialError for a rate that is not in (0, max_rate], an infinite coordinate, or a
-        first frame a C3D file cannot hold."""
+        """Raise TrialError for a rate that is not in (0, max_rate], a coordinate beyond
+        max_coordinate, or a first frame a C3D file cannot hold."""
         if not 0 < trial.rate <= self.max_rate:  # False for NaN too
             raise TrialError(f"{trial.name}: rate {trial.rate} Hz (expected more than 0 and at most {self.max_rate:g})")
         if not 0 <= trial.first_frame <= 2**31 - 1 - trial.n_frames:
             raise TrialError(f"{trial.name}: first frame {trial.first_frame} (expected 0 to 2**31 - 1 less the frames)")
-        infinite = np.argwhere(np.isinf(trial.points))
-        if len(infinite):
-            frame, point, axis = infinite[0]
+        beyond = np.argwhere(np.abs(trial.points) > self.max_coordinate)
+        if len(beyond):
+            frame, point, axis = beyond[0]
             raise TrialError(f"{trial.name}: coordinate {trial.points[frame, point, axis]} of "
-                             f"{trial.labels[point]!r} in frame {trial.first_frame + frame} is not finite")
+                             f"{trial.labels[point]!r} in frame {trial.first_frame + frame} is beyond "
+                             f"{self.max_coordinate:g} mm")
 
 
 @dataclass

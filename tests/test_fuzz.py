@@ -194,7 +194,7 @@ def run(data_dir: Path, seed: int = SEED) -> dict:
             result["read"] += 1
             points = trial.points
             if not (points.shape == (trial.n_frames, len(trial.labels), 3) and points.dtype == float
-                    and 0 < trial.rate < float("inf") and not np.isinf(points).any()):
+                    and 0 < trial.rate < float("inf") and not (np.abs(points) > 1e6).any()):
                 result["failures"].append(f"{name}: read as {points.shape} {points.dtype} at {trial.rate} Hz")
             try:
                 trial_bytes(trial, "c3d")  # the worker writes what it labelled so

@@ -48,7 +48,7 @@ BAD_FILES = {  # name: (content, what the 422 must say)
     "rateinf.trc": (trc(["A", "B", "C"], 10, rate="inf"), "rate inf Hz"),
     "ratenan.trc": (trc(["A", "B", "C"], 10, rate="nan"), "rate nan Hz"),
     "rateinf.c3d": (c3d_at_rate(float("inf")), "rate inf Hz"),
-    "coordinates.trc": (trc(["A", "B", "C"], 10, cell="inf"), "coordinate inf of 'B' in frame 1"),
+    "coordinates.trc": (trc(["A", "B", "C"], 10, cell="inf"), "coordinate inf of 'B' in frame 1 is beyond"),
     "points.c3d": (trial_bytes(Trial(MANY_POINTS, np.ones((5, 10_000, 3)), rate=100.0), "c3d"),
                    "10,000 points per frame"),
     "frames.trc": (trc(["A", "B", "C"], 501), "501 frames, more than the limit of 500"),  # the setting's

@@ -1,6 +1,7 @@
 """Reading and writing trials: C3D and TRC, checked against the real files and against ezc3d."""
 import dataclasses
 import io
+import re
 import struct
 import time
 import warnings
@@ -340,10 +341,11 @@ def test_trc_rates_that_are_not_positive_and_finite_are_refused(rate):
         read_trial("rate.trc", data)
 
 
-def test_infinite_coordinates_are_refused_naming_marker_and_frame():
-    data = trc_text(["A", "B"], ["1\t0\t1\t2\t3\t4\t5\t6", "2\t0.01\t1\t2\t3\t4\t-inf\t6"])
-    with pytest.raises(TrialError, match=r"inf\.trc: coordinate -inf of 'B' in frame 2 is not finite"):
-        read_trial("inf.trc", data)
+@pytest.mark.parametrize("value", ["-inf", "1e300"])
+def test_infinite_and_huge_coordinates_are_refused_naming_marker_and_frame(value):
+    data = trc_text(["A", "B"], ["1\t0\t1\t2\t3\t4\t5\t6", f"2\t0.01\t1\t2\t3\t4\t{value}\t6"])
+    with pytest.raises(TrialError, match=rf"big\.trc: coordinate {re.escape(str(float(value)))} of 'B' in frame 2 is beyond 1e\+06 mm"):
+        read_trial("big.trc", data)
 
 
 def test_a_first_frame_c3d_cannot_hold_is_refused():
@@ -390,6 +392,7 @@ def test_a_c3d_of_10000_points_is_refused_by_the_reader_and_by_the_writer():
     ("hamner2013-running/subject01/Run_2.trc", Limits(max_samples=547 * 42 - 1),
      r"Run_2\.trc: 547 frames of 42 points, more than the limit of 22,973 samples"),
     ("hamner2013-running/subject01/Run_2.trc", Limits(max_rate=99), r"Run_2\.trc: rate 100\.0 Hz \(expected more than 0 and at most 99\)"),
+    ("hamner2013-running/subject01/Run_2.trc", Limits(max_coordinate=1000), r"Run_2\.trc: coordinate 1078\.58\d* of 'RASI' in frame 9 is beyond 1000 mm"),
     ("c3d-samples/sample_26/Capture0008_Standing.c3d", Limits(max_frames=2399), r"Standing\.c3d: 2,400 frames, more than the limit of 2,399"),
 ])
 def test_captures_over_the_limits_are_refused(data, name, limits, message):
