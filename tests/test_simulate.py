@@ -211,3 +211,27 @@ def test_subjects_come_from_the_trial_or_else_its_folder(run, data):
     assert list(by_subject([named, run], [path, path])) == ["Ann", "subject01"]
     walking = read_dataset(data / "schreiber2019-walking")
     assert len(walking) == 6 and all(len(t) == 2 for t in walking.values())  # static trials left out
+
+
+def test_evaluate_loso_prints_every_held_out_subject_and_the_worst(data, tmp_path):
+    import subprocess
+    import sys
+
+    for subject in ("subject01", "subject08"):
+        (tmp_path / subject).mkdir()
+        for name in ("Run_3.trc", "static.trc"):
+            (tmp_path / subject / name).symlink_to(data / "hamner2013-running" / subject / name)
+    command = [sys.executable, "-c", "import sys; from console import main; sys.exit(main())", "evaluate",
+               "--epochs", "1", "--loso", str(tmp_path), "--profile", "reflections,heading", "--as-recorded"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] == f"{tmp_path}: leave one subject out, 2 subjects"
+    assert lines[1].split()[-2:] == ["extra", "labelled"]
+    rows = {line.split()[0]: line.split() for line in lines[2:5]}
+    assert set(rows) == {"subject01", "subject08", "all"}
+    held_out, other = (read_trial(data / "hamner2013-running" / s / "Run_3.trc") for s in ("subject01", "subject08"))
+    assert int(rows["subject01"][1]) == held_out.n_frames * len(set(held_out.labels) & set(other.labels))
+    assert lines[6].startswith("worst subject: subject")
+    unknown = subprocess.run(command[:-3] + ["--profile", "glare"], capture_output=True, text=True, timeout=60)
+    assert unknown.returncode == 2 and "unknown capture profile 'glare'" in unknown.stderr
