@@ -107,7 +107,7 @@ def simulate(
     points = (points - centre) @ turn + centre
     if "noise" in chosen:
         points += streams["noise"].normal(0, streams["noise"].uniform(*NOISE), points.shape)
-    spurious = [merged(points)] if "merges" in chosen else []
+    merges = merged(points) if "merges" in chosen else np.full((n_frames, 0, 3), np.nan)
 
     occlude(points, [[m] for m in range(n_points)], occlusion_rate, occlusion_max * trial.rate, rng, trial.rate)
     if "occlusions" in chosen:
@@ -122,7 +122,7 @@ def simulate(
         frame = np.arange(n_frames)[:, None]
         points[(frame < first) | (frame >= last)] = np.nan
 
-    spurious.insert(0, _ghosts(points, ghost_rate, rng))
+    spurious = [_ghosts(points, ghost_rate, rng), merges]
     if "short-ghosts" in chosen:
         spurious.append(_ghosts(points, SHORT_GHOSTS, streams["short-ghosts"]))
     if "long-ghosts" in chosen:
