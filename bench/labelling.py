@@ -180,9 +180,8 @@ def throughput(model: Labeller) -> dict:
     sweep = {n: min(_timed(model.label, dataclasses.replace(capture, points=capture.points[:n])) for _ in range(3))
              for n in SWEEP}
     torch.set_num_threads(2)
-    return {"frames": len(capture.points), "points": capture.points.shape[1], "c3d_parse_s": parse,
-            "read_trial_s": ours, "label_s": sweep[len(capture.points)], "fps": len(capture.points) / sweep[SWEEP[-1]],
-            "process_s": whole, "keys_list_s": keys, "sweep": sweep}
+    return {"frames": SWEEP[-1], "points": capture.points.shape[1], "c3d_parse_s": parse, "read_trial_s": ours, "file_frames": len(capture.points),
+            "fps": SWEEP[-1] / sweep[SWEEP[-1]], "process_s": whole, "keys_list_s": keys, "sweep": sweep}
 
 
 SWEEP = (3_000, 10_000, 30_000)  # capture lengths (frames) of the in-process sweep; lab trials have 1-3k
@@ -247,7 +246,7 @@ def main(argv: list[str] | None = None) -> None:
     for n, seconds in speed["sweep"].items():
         target = "<= 0.15" if n == SWEEP[0] else ""
         print(f"{f'  labelling in-process, {n:,} frames, best of 3 (s)':<58} {seconds:>12.3f} {target:>10}")
-    print(f"{'  c3d package: parse the same file (s)':<58} {speed['c3d_parse_s']:>12.2f}")
+    print(f"{'  c3d package: parse the whole file, %d frames (s)' % speed['file_frames']:<58} {speed['c3d_parse_s']:>12.2f}")
     print(f"{'  read_trial: the same file (s)':<58} {speed['read_trial_s']:>12.2f}")
     print(f"{'  autolabel label, whole process, the same file (s)':<58} {speed['process_s']:>12.2f}")
     print(f"{'  autolabel label / c3d parse':<58} {speed['process_s'] / speed['c3d_parse_s']:>12.1f} {'<= 3':>10}")
