@@ -39,7 +39,9 @@ HEADING_STEP = 30.0  # degrees
 # neighbour of the 120-frame choice, and its labels and points came out the same (with 20: 3).
 SEARCH_FRAMES = 40
 HEADING_FRAMES = 120  # frames, spread over the capture, whose mean shape corrects the heading found
-HEADING_CORRECTIONS = 3  # Procrustes corrections after the search; the second and third change little
+# Procrustes corrections after the search. On five simulated captures the first turned the
+# heading by 2-12 degrees, the second by under 0.1 and the third by under 0.002.
+HEADING_CORRECTIONS = 3
 MISFIT_CLIP = 150.0  # mm: a point or estimate farther than this from any other counts this much
 BOX_FRAMES = 2000  # frames, spread over the capture, whose quantiles bound the sensor box
 
