@@ -71,7 +71,7 @@ class Relay:
                     if not data:
                         return
                     other[end].sendall(data)
-        except OSError:
+        except (OSError, ValueError):  # ValueError: select() on a socket `shut` just closed
             return
         finally:
             a.close()
