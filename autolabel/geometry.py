@@ -227,15 +227,6 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         if m >= 0:
             state.put(f, m)
 
-    for a, b in _handed_pairs(geometry):  # a whole-trial swap keeps every distance but flips handedness
-        members = np.flatnonzero((labels == a) | (labels == b))
-        for block in overlapping_blocks(span, members):
-            if _flipped(state, geometry, a, b, span[block, 0].min(), span[block, 1].max() + 1):
-                for f in block:
-                    state.take(f, int(labels[f]))
-                labels[block] = np.where(labels[block] == a, b, a)
-                for f in block:
-                    state.put(f, int(labels[f]))
     own_subject = calibrate(geometry, state.tracks)
     ratio = own_subject.distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
@@ -270,6 +261,15 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         if f >= 0:
             move(f, -1)
         move(g, m)
+    for a, b in _handed_pairs(geometry):  # a whole-trial swap keeps every distance but flips handedness
+        members = np.flatnonzero((labels == a) | (labels == b))
+        for block in overlapping_blocks(span, members):
+            if _flipped(state, geometry, a, b, span[block, 0].min(), span[block, 1].max() + 1):
+                for f in block:
+                    state.take(f, int(labels[f]))
+                labels[block] = np.where(labels[block] == a, b, a)
+                for f in block:
+                    state.put(f, int(labels[f]))
     for _ in range(2):
         reference = calibrate(geometry, state.tracks)
         for f in np.argsort(-length, kind="stable"):
@@ -313,12 +313,22 @@ def _handed_pairs(geometry: Geometry) -> list[tuple[int, int]]:
 
 
 def _flipped(state: Labelled, geometry: Geometry, a: int, b: int, start: int, stop: int) -> bool:
-    """Whether the tetrahedra holding labels a and b are mirrored over `[start, stop)`: a swap."""
-    both = np.flatnonzero((geometry.tetrahedra == a).any(axis=1) & (geometry.tetrahedra == b).any(axis=1))
+    """Whether labels a and b are swapped over `[start, stop)`: the tetrahedra that hold them
+    lose their handedness as labelled and keep it with the two exchanged."""
+    both = (geometry.tetrahedra == a).any(axis=1) & (geometry.tetrahedra == b).any(axis=1)
+    either = np.flatnonzero((geometry.tetrahedra == a).any(axis=1) | (geometry.tetrahedra == b).any(axis=1))
     frames = np.unique(np.linspace(start, stop - 1, min(stop - start, 100)).astype(int))
-    v = volumes(state.tracks[frames], geometry.tetrahedra[both])
-    judged = np.abs(np.nan_to_num(v)) >= HANDED / 2
-    if judged.sum() < VOTES:
-        return False
-    kept = (np.sign(v) == geometry.handedness[both])[judged]
-    return bool(kept.mean() <= FLIPPED)
+    tracks = state.tracks[frames]
+    exchanged = tracks.copy()
+    exchanged[:, [a, b]] = tracks[:, [b, a]]
+
+    def kept(points: np.ndarray) -> tuple[float, float]:
+        v = volumes(points, geometry.tetrahedra[either])
+        judged = np.abs(np.nan_to_num(v)) >= HANDED / 2
+        agree = np.sign(v) == geometry.handedness[either]
+        mirrored = judged & both[either]
+        return (agree[mirrored].mean() if mirrored.sum() >= VOTES else 1.0), (agree[judged].mean() if judged.any() else 0.0)
+
+    as_labelled, now = kept(tracks)
+    _, swapped = kept(exchanged)
+    return bool(as_labelled <= FLIPPED and swapped >= 1 - FLIPPED / 2 and swapped > now)

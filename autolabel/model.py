@@ -25,6 +25,7 @@ FORMAT = "autolabel-model/2"  # an npz file: the arrays, and "meta", JSON of eve
 TORCH_FORMAT = "autolabel-model/1"  # before: a torch.save file, which only torch can read
 PREDICT_CHUNK = 2048  # frames per pass through the network: bounds its working memory
 MIN_EPOCH = 10_000  # augmented frames per epoch at least, so that small training sets train enough
+PROGRESS_STEPS = 10  # training steps between two progress reports (a fraction of a second each)
 SCALING_FRAMES = 8192  # augmented frames whose extremes set the input and output scaling
 # Ghosts in training: as many as the ghost rate allows, each near a marker. Chosen by hand;
 # the spread is a little above that of the ghosts of simulated captures (simulate._ghosts, 50 mm).
@@ -194,7 +195,7 @@ class Labeller(TrainingParams):
             optimiser.step()
             schedule.step()
             running = 0.98 * running + 0.02 * loss.item() if step else loss.item()
-            if progress and step % steps_per_epoch == 0:
+            if progress and step % PROGRESS_STEPS == 0:  # often: a cancelled job stops at its next report
                 progress(step / total, f"training epoch {step // steps_per_epoch + 1}/{self.epochs}")
         return running
 

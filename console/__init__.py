@@ -69,7 +69,7 @@ def _run(args: argparse.Namespace) -> None:
 
     settings = Settings()
     upgrade(settings.database_url)
-    if first := _first_admin_key(settings.database_url):
+    if first := _first_admin_key(settings):
         print(f"first admin key (shown once, keep it safe): {first}", flush=True)
     stopping = []
     for signum in (signal.SIGINT, signal.SIGTERM):
@@ -92,15 +92,15 @@ def _run(args: argparse.Namespace) -> None:
         raise RuntimeError(f"{what}: exit codes serve {serve}, worker {worker}")
 
 
-def _first_admin_key(database_url: str) -> str | None:
-    """The secret of a new admin key if the database has no key yet, else None."""
+def _first_admin_key(settings) -> str | None:
+    """The secret of a new admin key if the settings' database has no key yet, else None."""
     from sqlalchemy import select
 
     from service.auth.models import ApiKey
     from service.auth.service import create_key
     from service.db import Database
 
-    db = Database(database_url)
+    db = Database.of(settings)
     with db.transaction() as session:
         first = None if session.scalar(select(ApiKey.id).limit(1)) else \
             create_key(session, "first admin key", "admin")[1]

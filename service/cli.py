@@ -109,7 +109,7 @@ def _database():
 
     settings = _settings()
     require_current(settings.database_url)
-    return Database(settings.database_url)
+    return Database.of(settings)
 
 
 @one_line_errors

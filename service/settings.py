@@ -28,7 +28,7 @@ class Settings(BaseSettings):
     """`Retry-After` of the 503 answered while the database is unavailable."""
     health_timeout_seconds: float = 2.0
     """How long the health check waits for the database (lock, connection, statement)."""
-    min_free_disk_bytes: int = 1024 * 1024 * 1024
+    min_free_disk_bytes: int = 256 * 1024 * 1024
     """Health answers 503 when the SQLite database's disk has less free space than this."""
     schedule_min_interval_seconds: float = 3600.0
     """Shortest interval between two fire times of a schedule (422 below it)."""

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import datetime as dt
 import io
+import json
+import threading
+from collections import OrderedDict
 import re
 from pathlib import PurePath
 from typing import Annotated, Literal
@@ -151,17 +154,38 @@ def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> Report:
     return _result(session, capture).report
 
 
-@router.get("/captures/{capture_id}/trajectories")
-def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limits: CaptureLimits) -> dict:
-    """The labelled markers' positions per frame for playback: `positions[frame][marker]` is
-    `[x, y, z]` in mm, or null where the marker has no value."""
+TRAJECTORIES_CACHE_BYTES = 64 * 1024 * 1024  # playback bodies kept in memory, newest first
+_trajectories: OrderedDict[tuple[str, tuple[str, ...]], bytes] = OrderedDict()
+_trajectories_lock = threading.Lock()
+
+
+@router.get("/captures/{capture_id}/trajectories", response_class=Response,
+            responses={200: {"content": {"application/json": {}}, "description": "the positions"}})
+def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limits: CaptureLimits) -> Response:
+    """The labelled markers' positions per frame for playback: `{labels, rate, frames, positions}`,
+    where `positions[frame][marker]` is `[x, y, z]` in mm, or null where the marker has no value.
+
+    A labelled file never changes, so its body is built once and kept (within
+    `TRAJECTORIES_CACHE_BYTES`), not rebuilt for every request.
+    """
     result = _result(session, capture)
     labels = session.get(MarkerSet, capture.session.marker_set_id).labels
-    trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), markers=labels,
-                       limits=limits)
-    points = np.round(trial.points, 1)
-    positions = [[None if np.isnan(p[0]) else p.tolist() for p in frame] for frame in points]
-    return {"labels": labels, "rate": trial.rate, "frames": trial.n_frames, "positions": positions}
+    cache_key = (result.labelled_sha256, tuple(labels))
+    with _trajectories_lock:
+        body = _trajectories.get(cache_key)
+    if body is None:
+        trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), markers=labels,
+                           limits=limits)
+        points = np.round(trial.points, 1)
+        positions = [[None if np.isnan(p[0]) else p.tolist() for p in frame] for frame in points]
+        body = json.dumps({"labels": labels, "rate": trial.rate, "frames": trial.n_frames,
+                           "positions": positions}, separators=(",", ":")).encode()
+    with _trajectories_lock:
+        _trajectories[cache_key] = body
+        _trajectories.move_to_end(cache_key)
+        while sum(map(len, _trajectories.values())) > TRAJECTORIES_CACHE_BYTES and len(_trajectories) > 1:
+            _trajectories.popitem(last=False)
+    return Response(body, media_type="application/json")
 
 
 @router.get("/captures/{capture_id}/marker-count.png", response_class=Response,
