@@ -15,6 +15,8 @@ class Limits:
     """The largest capture a reader accepts: its declared size is checked before anything of
     that size is allocated."""
 
+    __pydantic_config__ = {"extra": "forbid"}  # a misspelt limit in the settings is an error, not ignored
+
     max_frames: int = 1_000_000
     max_points: int = 1_000
     """Points per frame (C3D) or marker labels (TRC)."""

@@ -47,7 +47,7 @@ def database_url(request, tmp_path):
         return
     base = os.environ.get("AUTOLABEL_TEST_POSTGRES_URL")
     if not base:
-        pytest.skip("AUTOLABEL_TEST_POSTGRES_URL is not set (`make test` and .ci/run set it)")
+        pytest.skip("AUTOLABEL_TEST_POSTGRES_URL is not set (`make test` sets it)")
     with migrated_schema(base, "test") as url:
         yield url
 

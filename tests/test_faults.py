@@ -105,7 +105,7 @@ def relayed_postgresql():
     """(direct URL, URL through a `Relay`, the relay) of a fresh schema on the test PostgreSQL."""
     base = os.environ.get("AUTOLABEL_TEST_POSTGRES_URL")
     if not base:
-        pytest.skip("AUTOLABEL_TEST_POSTGRES_URL is not set (`make test` and .ci/run set it)")
+        pytest.skip("AUTOLABEL_TEST_POSTGRES_URL is not set (`make test` sets it)")
     with migrated_schema(base, "test") as url:
         parsed = make_url(url)
         relay = Relay((parsed.host, parsed.port or 5432))

@@ -3,7 +3,6 @@ import dataclasses
 import io
 import re
 import struct
-import time
 import warnings
 
 import c3d
@@ -268,14 +267,13 @@ def test_long_labels_and_many_points_are_written():
     np.testing.assert_array_equal(back.points, points)
 
 
-def test_reading_is_fast():
+def test_a_long_capture_reads_back_exactly():
+    """30,000 frames of 40 points with gaps (the reading speed is in bench.labelling)."""
     rng = np.random.default_rng(1)
     points = rng.normal(0, 500, (30000, 40, 3))
     points[rng.random((30000, 40)) < 0.05] = np.nan
     data = trial_bytes(Trial([f"M{i}" for i in range(40)], points, rate=200.0), "c3d")
-    start = time.perf_counter()
     trial = read_trial("big.c3d", data)
-    assert time.perf_counter() - start < 2.0
     np.testing.assert_allclose(trial.points, points.astype(np.float32), rtol=0, atol=0)
 
 

@@ -127,13 +127,13 @@ def _finished(client: httpx.Client, job_id: int):
 
 
 def _need_npm() -> None:
-    """Fail, not skip, without node and the npm packages: CI installs them (`.ci/run`)."""
+    """Fail, not skip, without node and the npm packages: `make test` installs them."""
     if shutil.which("node") is None or not (ROOT / "node_modules" / "playwright-core").is_dir():
         pytest.fail("node or the npm packages are absent: run `npm ci` in the repository root")
 
 
 def _need_browser() -> None:
-    """Fail, not skip, without Debian's chromium: CI installs it (`.ci/run`)."""
+    """Fail, not skip, without Debian's chromium: `make test` installs it."""
     if not Path(CHROMIUM).is_file():
         pytest.fail(f"Debian's chromium is absent at {CHROMIUM}: `apt-get install -y chromium` "
                     "(or set AUTOLABEL_TEST_CHROMIUM)")

@@ -19,6 +19,7 @@ from typing import Any
 from sqlalchemy import select
 
 from autolabel import LabelOptions, Labeller, read_trial, trial_bytes
+from autolabel.trial import Limits
 from autolabel.evaluation import by_subject, leave_one_subject_out
 from service.blobs import service as blobs
 from service.db import Database
@@ -39,11 +40,13 @@ class JobError(Exception):
 
 @dataclass(frozen=True)
 class JobContext:
-    """What a handler gets: the leased job, the database and the progress callback."""
+    """What a handler gets: the leased job, the database, the progress callback and the largest
+    capture it may read (the uploads were checked against the same limits)."""
 
     lease: Lease
     db: Database
     progress: Callable[[float, str], None]
+    limits: Limits
 
     @property
     def payload(self) -> dict[str, Any]:
@@ -80,8 +83,8 @@ def train(context: JobContext) -> Save:
         if missing:
             raise JobError(f"marker set {marker_set.id} has no trials {missing}")
         files = [(row, blobs.read(session, row.blob_sha256)) for row in rows]
-    trials = [replace(read_trial(row.file_name, data, markers=marker_set.labels), subject=row.subject)
-              for row, data in files]
+    trials = [replace(read_trial(row.file_name, data, markers=marker_set.labels, limits=context.limits),
+                      subject=row.subject) for row, data in files]
     vertical = AXES.index(marker_set.vertical_axis) if marker_set.vertical_axis else None
     params = {"markers": marker_set.labels, "vertical": vertical, **payload.get("params", {})}
     subjects = sorted({trial.subject for trial in trials})
@@ -149,7 +152,8 @@ def label(context: JobContext) -> Save:
         data = blobs.read(session, capture.blob_sha256)
     model = _model(context.db, version.artifact_sha256)
     options = LabelOptions(**payload.get("options", {}))
-    labelled, report = model.label(read_trial(capture.file_name, data), progress=context.progress, options=options)
+    capture_trial = read_trial(capture.file_name, data, limits=context.limits)
+    labelled, report = model.label(capture_trial, progress=context.progress, options=options)
     output = trial_bytes(labelled, "c3d")
 
     def save(session) -> dict[str, Any]:

@@ -128,7 +128,7 @@ class Worker:
         log.info("%s: running, attempt %d of %d", job, lease.attempt, lease.max_attempts)
         self._running = running = _Running(lease)
         started = time.monotonic()
-        context = JobContext(lease, self.db, self._progress(running))
+        context = JobContext(lease, self.db, self._progress(running), self.settings.capture_limits)
         try:
             try:
                 result = self.handlers[lease.kind](context)
