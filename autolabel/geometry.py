@@ -23,6 +23,8 @@ MIN_CHECKS = 3  # a fragment is judged on at least this many (frame, partner) di
 HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume is at least this
 FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahedra keep their handedness
 VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
+CANDIDATES = 4  # labels a fragment is judged for: those the network finds nearest
+MOVE_FRAMES = 10  # fragments shorter than this are left to the calibrated check (ghosts, mostly)
 
 
 @dataclass(frozen=True)
@@ -230,10 +232,12 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     own_subject = calibrate(geometry, state.tracks)
     ratio = own_subject.distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
-    while True:  # the best move first: one that fits well may free the label another needs
+    nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
+    # the best move first: one that fits well may free the label another needs
+    for _ in range(geometry.partners.shape[0]):
         moves = []
-        for m in range(geometry.partners.shape[0]):
-            for g in np.flatnonzero((costs[:, m] <= reject) & (labels != m)):
+        for g in np.flatnonzero(length + 1 >= MOVE_FRAMES):
+            for m in nearest[g][(costs[g, nearest[g]] <= reject) & (nearest[g] != labels[g])]:
                 fit, n = state.misfit(g, m, prior)
                 if n < 2 or fit >= GOOD:
                     continue
@@ -279,7 +283,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
                 if not n or cost <= BAD:
                     continue
                 move(f, -1)
-            best = _best_label(state, f, reference, costs[f], reject, free)
+            best = _best_label(state, f, reference, nearest[f][costs[f, nearest[f]] <= reject], free)
             if best is not None:
                 move(f, best)
         reference = calibrate(geometry, state.tracks)
@@ -292,10 +296,11 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     return Labelling(labels, confidence)
 
 
-def _best_label(state: Labelled, f: int, reference: Reference, costs: np.ndarray, reject: float, free) -> int | None:
-    """The one free label that fits fragment f (misfit at most GOOD, any other over BAD), or None."""
+def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray, free) -> int | None:
+    """The one free label among `candidates` that fits fragment f (misfit at most GOOD, any other
+    over BAD), or None."""
     fits = []
-    for m in np.flatnonzero(costs <= reject):
+    for m in candidates:
         if free(f, m):
             cost, n = state.misfit(f, int(m), reference)
             if n:

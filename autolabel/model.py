@@ -280,7 +280,7 @@ class Labeller(TrainingParams):
         if not counts.any():
             raise TrialError(f"{trial.name}: the capture holds no valid points")
         n_markers = len(self.markers_)
-        vertical = self._vertical(trial, points)
+        vertical = self._vertical(trial, body)
         step(0.0, "estimating marker positions")
         estimates, heading = self.estimate(body, vertical)
         step(0.2, "tracking")

@@ -15,8 +15,8 @@ def detect_vertical(points: np.ndarray) -> int:
     points = points[(~np.isnan(points[..., 0])).sum(axis=1) >= 2]  # frames with a spread
     if not len(points):
         raise TrialError("no frame holds two points: the vertical axis cannot be found")
-    centred = points - np.nanmedian(points, axis=1, keepdims=True)
-    spread = np.nanmedian(np.nanmedian(np.abs(centred), axis=1), axis=0)  # robust to far points
+    centred = points - centroids(points)[:, None]
+    spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)
     return int(np.nanargmax(spread))
 
 
