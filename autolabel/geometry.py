@@ -7,10 +7,12 @@ geometry disposes.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+from numba import njit
 
 from autolabel.tracking import Fragments, Labelling, overlapping_blocks
 
@@ -20,6 +22,8 @@ PARTNERS = 8  # rigid partners kept per marker, the steadiest first
 SAMPLE = 400  # training frames per trial that the pairs are measured on
 CLIP = 9.0  # a check's cost is its squared z-score, clipped at 3 sd so that one outlier cannot dominate
 MIN_CHECKS = 3  # a fragment is judged on at least this many (frame, partner) distances
+FRAMES_JUDGED = 40  # frames, spread over a fragment, on which its distances are measured
+CALIBRATION_FRAMES = 500  # frames, spread over a capture, that calibrate its pairs and judge handedness
 HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume is at least this
 FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahedra keep their handedness
 VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
@@ -122,21 +126,20 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     A pair is calibrated when it is about as steady as in training and within the training
     subjects' range; the others are not judged on (NaN).
     """
-    sample = tracks[:: max(1, len(tracks) // 1000)]
-    distance, tolerance = np.full(geometry.distance.shape, np.nan), np.full(geometry.distance.shape, np.nan)
-    for m, k in zip(*np.nonzero(geometry.partners >= 0)):
-        d = np.linalg.norm(sample[:, m] - sample[:, geometry.partners[m, k]], axis=-1)
-        d = d[~np.isnan(d)]
-        if len(d) < 20:
-            continue
-        median = float(np.median(d))
-        spread = 1.4826 * float(np.median(np.abs(d - median)))
-        steady = spread <= 2 * geometry.within[m, k] + 2.0
-        usual = abs(median - geometry.distance[m, k]) <= 3 * geometry.between[m, k] + 10.0
-        if steady and usual:
-            distance[m, k] = median
-            tolerance[m, k] = max(1.5 * spread, geometry.within[m, k], 2.0) + 1.0
-    return Reference(geometry.partners, distance, tolerance)
+    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
+    partners = np.maximum(geometry.partners, 0)
+    d = np.sqrt(((sample[:, :, None] - sample[:, partners]) ** 2).sum(axis=-1))  # [S, M, K]
+    d[:, geometry.partners < 0] = np.nan
+    enough = (~np.isnan(d)).sum(axis=0) >= 20
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
+        median = np.nanmedian(d, axis=0)
+        spread = 1.4826 * np.nanmedian(np.abs(d - median), axis=0)
+    steady = spread <= 2 * geometry.within + 2.0
+    usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
+    calibrated = enough & steady & usual
+    tolerance = np.maximum(np.maximum(1.5 * spread, geometry.within), 2.0) + 1.0
+    return Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan))
 
 
 class Labelled:
@@ -144,45 +147,54 @@ class Labelled:
 
     def __init__(self, fragments: Fragments, labels: np.ndarray, n_markers: int):
         self.points = points = fragments.points
-        self.tracks = np.full((len(points), n_markers, 3), np.nan)
-        self.holder = np.full((len(points), n_markers), -1)
-        frames, slots = np.nonzero(fragments.ids >= 0)
-        self.where = {}  # fragment -> (frames, slots)
-        ids = fragments.ids[frames, slots]
-        order = np.argsort(ids, kind="stable")
-        bounds = np.flatnonzero(np.diff(ids[order])) + 1
-        for chunk in np.split(order, bounds):
-            if len(chunk):
-                self.where[int(ids[chunk[0]])] = (frames[chunk], slots[chunk])
-        for f in np.flatnonzero(labels >= 0):
-            self.put(f, int(labels[f]))
+        self.tracks, self.holder, self.frames, self.slots, self.start = _index(points, fragments.ids, labels,
+                                                                              n_markers)
+        counts = np.diff(self.start)
+        # FRAMES_JUDGED samples spread over each fragment, for `misfit` and `own_misfits`
+        picks = np.minimum(counts, FRAMES_JUDGED)
+        owner = np.repeat(np.arange(len(counts)), picks)
+        rank = np.arange(picks.sum()) - np.repeat(np.cumsum(picks) - picks, picks)
+        step = np.where(picks[owner] > 1, (counts[owner] - 1) / np.maximum(picks[owner] - 1, 1), 0.0)
+        chosen = self.start[owner] + (rank * step).astype(int)
+        self.judged_ids, self.judged_frames, self.judged_slots = owner, self.frames[chosen], self.slots[chosen]
+        self.judged_start = np.concatenate([[0], np.cumsum(picks)])
+
+    def where(self, f: int) -> tuple[np.ndarray, np.ndarray]:
+        """Fragment f's frames and slots."""
+        return self.frames[self.start[f] : self.start[f + 1]], self.slots[self.start[f] : self.start[f + 1]]
 
     def put(self, f: int, m: int) -> None:
-        frames, slots = self.where[f]
+        frames, slots = self.where(f)
         self.tracks[frames, m] = self.points[frames, slots]
         self.holder[frames, m] = f
 
     def take(self, f: int, m: int) -> None:
-        frames, _ = self.where[f]
+        frames, _ = self.where(f)
         self.tracks[frames, m] = np.nan
         self.holder[frames, m] = -1
 
+    def own_misfits(self, labels: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
+        """`misfit` of every fragment for its own label (0 for the unlabelled), all at once."""
+        return _own_misfits(self.points, self.judged_ids, self.judged_frames, self.judged_slots, labels,
+                            self.tracks, self.holder, reference.partners, reference.distance,
+                            reference.tolerance, CLIP, MIN_CHECKS)
+
     def misfit(self, f: int, m: int, reference: Reference, ignore: tuple[int, ...] = (),
-               within: tuple[int, int] | None = None, sample: int = 40) -> tuple[float, int]:
+               within: tuple[int, int] | None = None) -> tuple[float, int]:
         """Mean clipped squared z-score of fragment f's distances to marker m's partners, and the
         number of partners it was measured against (0 with fewer than MIN_CHECKS distances).
 
         Partners held by the fragments `ignore` (and by f itself) are left out; `within`
         (start, stop) limits the frames.
         """
-        frames, slots = self.where[f]
+        a, b = self.judged_start[f], self.judged_start[f + 1]
+        frames, slots = self.judged_frames[a:b], self.judged_slots[a:b]
         if within is not None:
+            frames, slots = self.where(f)
             keep = (frames >= within[0]) & (frames < within[1])
             frames, slots = frames[keep], slots[keep]
-            if not len(frames):
-                return 0.0, 0
-        pick = np.linspace(0, len(frames) - 1, min(len(frames), sample)).astype(int)
-        frames, slots = frames[pick], slots[pick]
+            pick = np.linspace(0, len(frames) - 1, min(len(frames), FRAMES_JUDGED)).astype(int)
+            frames, slots = frames[pick], slots[pick]
         partners = reference.partners[m]
         keep = partners >= 0
         partners = partners[keep]
@@ -190,8 +202,10 @@ class Labelled:
             return 0.0, 0
         others = self.tracks[frames][:, partners]  # [T, K, 3]
         held = self.holder[frames][:, partners]
-        valid = ~np.isnan(others[..., 0]) & ~np.isin(held, (f, *ignore)) & ~np.isnan(reference.tolerance[m, keep])
-        d = np.linalg.norm(others - self.points[frames, slots][:, None], axis=-1)
+        valid = ~np.isnan(others[..., 0]) & (held != f) & ~np.isnan(reference.tolerance[m, keep])
+        for other in ignore:
+            valid &= held != other
+        d = np.sqrt(((others - self.points[frames, slots][:, None]) ** 2).sum(axis=-1))
         z = (d - reference.distance[m, keep]) / reference.tolerance[m, keep]
         cost = np.minimum(z[valid] ** 2, CLIP)
         if len(cost) < MIN_CHECKS:
@@ -219,7 +233,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     length = span[:, 1] - span[:, 0]
 
     def free(f: int, m: int, apart: int = -1) -> bool:
-        frames = state.where[f][0]
+        frames = state.where(f)[0]
         return bool(np.isin(state.holder[frames, m], (-1, f, apart)).all())
 
     def move(f: int, m: int) -> None:
@@ -233,20 +247,28 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     ratio = own_subject.distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
+    fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
+    needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
+    for m, row in enumerate(geometry.partners):
+        for b in row[row >= 0]:
+            needs[b].add(m)
+
+    def prior_fit(g: int, m: int) -> tuple[float, int]:
+        if (g, m) not in fits:
+            fits[(g, m)] = state.misfit(g, m, prior)
+        return fits[(g, m)]
     # the best move first: one that fits well may free the label another needs
+    own, judged = state.own_misfits(labels, prior)
     for _ in range(geometry.partners.shape[0]):
         moves = []
-        for g in np.flatnonzero(length + 1 >= MOVE_FRAMES):
+        poor = (labels < 0) | ((judged >= 2) & (own > GOOD))
+        for g in np.flatnonzero((length + 1 >= MOVE_FRAMES) & poor):
+            now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
             for m in nearest[g][(costs[g, nearest[g]] <= reject) & (nearest[g] != labels[g])]:
-                fit, n = state.misfit(g, m, prior)
-                if n < 2 or fit >= GOOD:
+                fit, n = prior_fit(g, int(m))
+                if n < 2 or fit >= GOOD or fit >= 0.5 * now:
                     continue
-                now = BAD  # what g's present state costs: unlabelled, or its label's misfit
-                if labels[g] >= 0:
-                    now, n_now = state.misfit(g, int(labels[g]), prior)
-                    if n_now < 2 or now <= GOOD or fit >= 0.5 * now:
-                        continue
-                holders = np.unique(state.holder[state.where[g][0], m])
+                holders = np.unique(state.holder[state.where(g)[0], m])
                 holders = holders[holders >= 0]
                 if len(holders) > 1:
                     continue
@@ -262,37 +284,43 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         if not moves:
             break
         _, g, m, f = max(moves)
+        changed = needs[m] | (needs[labels[g]] if labels[g] >= 0 else set())
         if f >= 0:
             move(f, -1)
         move(g, m)
+        # a move changes the misfits of the labels that depend on the two, over the two's frames only
+        lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
+        hi = max(span[g, 1], span[f, 1]) if f >= 0 else span[g, 1]
+        near = (span[:, 0] <= hi) & (span[:, 1] >= lo)
+        fits = {key: value for key, value in fits.items() if not (key[1] in changed and near[key[0]])}
+        for x in np.flatnonzero(near & np.isin(labels, list(changed))):
+            own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
     for a, b in _handed_pairs(geometry):  # a whole-trial swap keeps every distance but flips handedness
         members = np.flatnonzero((labels == a) | (labels == b))
-        for block in overlapping_blocks(span, members):
-            if _flipped(state, geometry, a, b, span[block, 0].min(), span[block, 1].max() + 1):
-                for f in block:
-                    state.take(f, int(labels[f]))
-                labels[block] = np.where(labels[block] == a, b, a)
-                for f in block:
-                    state.put(f, int(labels[f]))
+        for block in _mirrored(state, geometry, a, b, overlapping_blocks(span, members), span):
+            for f in block:
+                state.take(f, int(labels[f]))
+            labels[block] = np.where(labels[block] == a, b, a)
+            for f in block:
+                state.put(f, int(labels[f]))
     for _ in range(2):
         reference = calibrate(geometry, state.tracks)
+        own, judged = state.own_misfits(labels, reference)
         for f in np.argsort(-length, kind="stable"):
-            m = labels[f]
-            if m >= 0:
-                cost, n = state.misfit(f, m, reference)
-                if not n or cost <= BAD:
+            if labels[f] >= 0:
+                if not judged[f] or own[f] <= BAD:
                     continue
                 move(f, -1)
             best = _best_label(state, f, reference, nearest[f][costs[f, nearest[f]] <= reject], free)
             if best is not None:
                 move(f, best)
         reference = calibrate(geometry, state.tracks)
+    own, judged = state.own_misfits(labels, reference)
     for f in np.flatnonzero(labels >= 0):
-        cost, n = state.misfit(f, int(labels[f]), reference)
-        if n and cost > BAD:  # it breaks the calibrated geometry still: better missing than wrong
+        if judged[f] and own[f] > BAD:  # it breaks the calibrated geometry still: better missing than wrong
             move(f, -1)
-        elif n:  # where the geometry can judge, its fit is the confidence
-            confidence[f] = float(np.clip(1 - cost / BAD, 0, 1))
+        elif judged[f]:  # where the geometry can judge, its fit is the confidence
+            confidence[f] = float(np.clip(1 - own[f] / BAD, 0, 1))
     return Labelling(labels, confidence)
 
 
@@ -317,23 +345,89 @@ def _handed_pairs(geometry: Geometry) -> list[tuple[int, int]]:
     return sorted(pairs)
 
 
-def _flipped(state: Labelled, geometry: Geometry, a: int, b: int, start: int, stop: int) -> bool:
-    """Whether labels a and b are swapped over `[start, stop)`: the tetrahedra that hold them
-    lose their handedness as labelled and keep it with the two exchanged."""
+def _mirrored(state: Labelled, geometry: Geometry, a: int, b: int, blocks: list[np.ndarray],
+              span: np.ndarray) -> list[np.ndarray]:
+    """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
+    swapped: the tetrahedra that hold both lose their handedness as labelled, and all that hold
+    either keep it with the two exchanged. Judged on `CALIBRATION_FRAMES` spread over the capture."""
     both = (geometry.tetrahedra == a).any(axis=1) & (geometry.tetrahedra == b).any(axis=1)
     either = np.flatnonzero((geometry.tetrahedra == a).any(axis=1) | (geometry.tetrahedra == b).any(axis=1))
-    frames = np.unique(np.linspace(start, stop - 1, min(stop - start, 100)).astype(int))
+    n_frames = len(state.tracks)
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
     tracks = state.tracks[frames]
     exchanged = tracks.copy()
     exchanged[:, [a, b]] = tracks[:, [b, a]]
+    signs = geometry.handedness[either]
+    v, w = volumes(tracks, geometry.tetrahedra[either]), volumes(exchanged, geometry.tetrahedra[either])
+    judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
+    agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
+    mirrored = judged & both[either]
+    out = []
+    for block in blocks:
+        inside = (frames >= span[block, 0].min()) & (frames <= span[block, 1].max())
+        votes = mirrored[inside]
+        if votes.sum() < VOTES:
+            continue
+        as_labelled = agree[inside][votes].mean()
+        now = agree[inside][judged[inside]].mean()
+        swapped = agree_swapped[inside][judged_swapped[inside]].mean() if judged_swapped[inside].any() else 0.0
+        if as_labelled <= FLIPPED and swapped >= 1 - FLIPPED / 2 and swapped > now:
+            out.append(block)
+    return out
 
-    def kept(points: np.ndarray) -> tuple[float, float]:
-        v = volumes(points, geometry.tetrahedra[either])
-        judged = np.abs(np.nan_to_num(v)) >= HANDED / 2
-        agree = np.sign(v) == geometry.handedness[either]
-        mirrored = judged & both[either]
-        return (agree[mirrored].mean() if mirrored.sum() >= VOTES else 1.0), (agree[judged].mean() if judged.any() else 0.0)
 
-    as_labelled, now = kept(tracks)
-    _, swapped = kept(exchanged)
-    return bool(as_labelled <= FLIPPED and swapped >= 1 - FLIPPED / 2 and swapped > now)
+@njit(cache=True)
+def _own_misfits(points, ids, frames, slots, labels, tracks, holder, partners, distance, tolerance, clip,
+                 min_checks):  # pragma: no cover - compiled
+    n, k_max = len(labels), partners.shape[1]
+    total, count = np.zeros(n), np.zeros(n, dtype=np.int64)
+    seen = np.zeros((n, k_max), dtype=np.bool_)
+    for i in range(len(ids)):
+        f, t, j = ids[i], frames[i], slots[i]
+        if labels[f] >= 0:
+            m = labels[f]
+            for k in range(k_max):
+                b = partners[m, k]
+                if b < 0 or np.isnan(tolerance[m, k]) or holder[t, b] < 0 or holder[t, b] == f:
+                    continue
+                d = np.sqrt((points[t, j, 0] - tracks[t, b, 0]) ** 2 + (points[t, j, 1] - tracks[t, b, 1]) ** 2
+                            + (points[t, j, 2] - tracks[t, b, 2]) ** 2)
+                z = (d - distance[m, k]) / tolerance[m, k]
+                total[f] += min(z * z, clip)
+                count[f] += 1
+                seen[f, k] = True
+    cost, judged = np.zeros(n), np.zeros(n, dtype=np.int64)
+    for f in range(n):
+        if count[f] >= min_checks:
+            cost[f] = total[f] / count[f]
+            judged[f] = seen[f].sum()
+    return cost, judged
+
+
+@njit(cache=True)
+def _index(points, ids, labels, n_markers):  # pragma: no cover - compiled
+    """Labelled trajectories `[F, M, 3]`, the fragment holding each label `[F, M]`, and every
+    fragment's frames and slots, fragment by fragment (fragment f's from `start[f]` to `start[f + 1]`)."""
+    n_frames, n_slots = ids.shape
+    tracks = np.full((n_frames, n_markers, 3), np.nan)
+    holder = np.full((n_frames, n_markers), -1)
+    start = np.zeros(len(labels) + 1, dtype=np.int64)
+    for t in range(n_frames):
+        for j in range(n_slots):
+            f = ids[t, j]
+            if f >= 0:
+                start[f + 1] += 1
+                if labels[f] >= 0:
+                    tracks[t, labels[f]] = points[t, j]
+                    holder[t, labels[f]] = f
+    for f in range(len(labels)):
+        start[f + 1] += start[f]
+    filled = start[:-1].copy()
+    frames, slots = np.empty(start[-1], dtype=np.int64), np.empty(start[-1], dtype=np.int64)
+    for t in range(n_frames):
+        for j in range(n_slots):
+            f = ids[t, j]
+            if f >= 0:
+                frames[filled[f]], slots[filled[f]] = t, j
+                filled[f] += 1
+    return tracks, holder, frames, slots, start

@@ -450,7 +450,8 @@ def _check_unsure(fragments: Fragments, labelling: Labelling, unsure: np.ndarray
 
 def _far(labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
     """Frames `[F]` where a measured label lies farther than `reach` from the network's estimate."""
-    far = ((labelled - estimates) ** 2).sum(axis=-1) > reach**2
+    offset = labelled - estimates
+    far = np.einsum("fmk,fmk->fm", offset, offset) > reach**2
     return (far & ~filled).any(axis=1)
 
 

@@ -46,6 +46,18 @@ def _on_body(points, radius):  # pragma: no cover - compiled
         valid = np.flatnonzero(~np.isnan(points[t, :, 0]))
         if len(valid) == 0:
             continue
+        mean = np.zeros(3)
+        for j in valid:
+            mean += points[t, j]
+        mean /= len(valid)
+        near = True  # the common frame: every point near the plain centroid, nothing to gate
+        for j in valid:
+            offset = points[t, j] - mean
+            if offset[0] ** 2 + offset[1] ** 2 + offset[2] ** 2 > limit:
+                near = False
+                break
+        if near:
+            continue
         centre = np.empty(3)
         for k in range(3):
             centre[k] = np.median(points[t, valid, k])
