@@ -143,9 +143,11 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
 
 
 class Labelled:
-    """The labelled trajectories `[F, M, 3]` and which fragment holds each label in each frame."""
+    """A labelling being re-decided: each fragment's label, the labelled trajectories `[F, M, 3]`
+    and which fragment holds each label in each frame."""
 
     def __init__(self, fragments: Fragments, labels: np.ndarray, n_markers: int):
+        self.labels, self.spans = labels.copy(), fragments.spans
         self.points = points = fragments.points
         self.tracks, self.holder, self.frames, self.slots, self.start = _index(points, fragments.ids, labels,
                                                                               n_markers)
@@ -172,6 +174,18 @@ class Labelled:
         frames, _ = self.where(f)
         self.tracks[frames, m] = np.nan
         self.holder[frames, m] = -1
+
+    def move(self, f: int, m: int) -> None:
+        """Give fragment f the label m (-1: none)."""
+        if self.labels[f] >= 0:
+            self.take(f, int(self.labels[f]))
+        self.labels[f] = m
+        if m >= 0:
+            self.put(f, m)
+
+    def free(self, f: int, m: int, apart: int = -1) -> bool:
+        """Whether label m is free over fragment f's frames (or held only by f or by `apart`)."""
+        return bool(np.isin(self.holder[self.where(f)[0], m], (-1, f, apart)).all())
 
     def own_misfits(self, labels: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
         """`misfit` of every fragment for its own label (0 for the unlabelled), all at once."""
@@ -221,32 +235,45 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
            reject: float) -> Labelling:
     """The labelling re-decided against the subject's rigid geometry.
 
-    First, a label held by a fragment that the training subjects' distances fit much worse than
-    an unlabelled fragment seen at the same time (a marker the set lacks, a lingering ghost)
-    passes to that one. Then the pairs are calibrated to this subject, and a fragment whose
-    label breaks them takes a free label that fits, or none; an unlabelled fragment takes the
-    one free label that fits it, when the network finds it plausible (cost within `reject`).
-    Where the geometry can judge a labelled fragment, its fit is the fragment's confidence.
+    Labels pass to the fragments that the training subjects' distances fit far better (a marker
+    the set lacks, such as a medial marker left on, gives back the label it took); two labels
+    that mirror a tetrahedron of known handedness are swapped back; then the pairs are
+    calibrated to this subject, and a fragment whose label breaks them takes the one free label
+    that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
+    cost within `reject`) are considered. Where the geometry can judge a labelled fragment, its
+    fit is the fragment's confidence.
     """
-    labels, confidence, span = labelling.labels.copy(), labelling.confidence.copy(), fragments.spans
-    state = Labelled(fragments, labels, geometry.partners.shape[0])
-    length = span[:, 1] - span[:, 0]
+    state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
+    nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
+    plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
+    _follow_prior(state, geometry, plausible)
+    for a, b in _handed_pairs(geometry):
+        members = np.flatnonzero((state.labels == a) | (state.labels == b))
+        for block in _mirrored(state, geometry, a, b, overlapping_blocks(state.spans, members)):
+            swapped = np.where(state.labels[block] == a, b, a)
+            for f in block:  # all taken first: the two labels' fragments share frames
+                state.move(int(f), -1)
+            for f, m in zip(block, swapped):
+                state.move(int(f), int(m))
+    reference = _follow_calibration(state, geometry, plausible)
+    confidence = labelling.confidence.copy()
+    own, judged = state.own_misfits(state.labels, reference)
+    for f in np.flatnonzero(state.labels >= 0):
+        if judged[f] and own[f] > BAD:  # it breaks the calibrated geometry still: better missing than wrong
+            state.move(int(f), -1)
+        elif judged[f]:  # where the geometry can judge, its fit is the confidence
+            confidence[f] = float(np.clip(1 - own[f] / BAD, 0, 1))
+    return Labelling(state.labels, confidence)
 
-    def free(f: int, m: int, apart: int = -1) -> bool:
-        frames = state.where(f)[0]
-        return bool(np.isin(state.holder[frames, m], (-1, f, apart)).all())
 
-    def move(f: int, m: int) -> None:
-        if labels[f] >= 0:
-            state.take(f, int(labels[f]))
-        labels[f] = m
-        if m >= 0:
-            state.put(f, m)
-
+def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> None:
+    """Move labels where the training subjects' distances, scaled to this subject, fit another
+    fragment far better; the best move first, since one that fits well may free the label
+    another needs. A labelled fragment moves only when its own label fits it poorly."""
+    labels, span = state.labels, state.spans
     own_subject = calibrate(geometry, state.tracks)
     ratio = own_subject.distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
-    nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
     fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
@@ -257,14 +284,14 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         if (g, m) not in fits:
             fits[(g, m)] = state.misfit(g, m, prior)
         return fits[(g, m)]
-    # the best move first: one that fits well may free the label another needs
+
     own, judged = state.own_misfits(labels, prior)
-    for _ in range(geometry.partners.shape[0]):
+    long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
+    for _ in range(len(geometry.partners)):
         moves = []
-        poor = (labels < 0) | ((judged >= 2) & (own > GOOD))
-        for g in np.flatnonzero((length + 1 >= MOVE_FRAMES) & poor):
+        for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))):
             now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
-            for m in nearest[g][(costs[g, nearest[g]] <= reject) & (nearest[g] != labels[g])]:
+            for m in plausible[g][plausible[g] != labels[g]]:
                 fit, n = prior_fit(g, int(m))
                 if n < 2 or fit >= GOOD or fit >= 0.5 * now:
                     continue
@@ -273,21 +300,21 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
                 if len(holders) > 1:
                     continue
                 loss = 0.0
-                if len(holders):  # the label is held: only a holder that breaks the geometry gives it up
+                if len(holders):  # the label is held: only a holder that the geometry fits far worse gives it up
                     f = int(holders[0])
                     common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
                     held, n_held = state.misfit(f, m, prior, (g,), common)
-                    if n_held < 2 or held <= GOOD or fit >= held / 4 or not free(g, m, f):
+                    if n_held < 2 or held <= GOOD or fit >= held / 4 or not state.free(g, m, f):
                         continue
                     loss = -held
-                moves.append((now - fit - loss, int(g), m, int(holders[0]) if len(holders) else -1))
+                moves.append((now - fit - loss, int(g), int(m), int(holders[0]) if len(holders) else -1))
         if not moves:
-            break
+            return
         _, g, m, f = max(moves)
         changed = needs[m] | (needs[labels[g]] if labels[g] >= 0 else set())
         if f >= 0:
-            move(f, -1)
-        move(g, m)
+            state.move(f, -1)
+        state.move(g, m)
         # a move changes the misfits of the labels that depend on the two, over the two's frames only
         lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
         hi = max(span[g, 1], span[f, 1]) if f >= 0 else span[g, 1]
@@ -295,41 +322,33 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         fits = {key: value for key, value in fits.items() if not (key[1] in changed and near[key[0]])}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
-    for a, b in _handed_pairs(geometry):  # a whole-trial swap keeps every distance but flips handedness
-        members = np.flatnonzero((labels == a) | (labels == b))
-        for block in _mirrored(state, geometry, a, b, overlapping_blocks(span, members), span):
-            for f in block:
-                state.take(f, int(labels[f]))
-            labels[block] = np.where(labels[block] == a, b, a)
-            for f in block:
-                state.put(f, int(labels[f]))
+
+
+def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:
+    """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
+    that breaks them and give an unlabelled fragment the one free label that fits it. Returns
+    the calibration of the result."""
+    order = np.argsort(state.spans[:, 0] - state.spans[:, 1], kind="stable")
     for _ in range(2):
         reference = calibrate(geometry, state.tracks)
-        own, judged = state.own_misfits(labels, reference)
-        for f in np.argsort(-length, kind="stable"):
-            if labels[f] >= 0:
+        own, judged = state.own_misfits(state.labels, reference)
+        for f in order:
+            if state.labels[f] >= 0:
                 if not judged[f] or own[f] <= BAD:
                     continue
-                move(f, -1)
-            best = _best_label(state, f, reference, nearest[f][costs[f, nearest[f]] <= reject], free)
+                state.move(int(f), -1)
+            best = _best_label(state, int(f), reference, plausible[f])
             if best is not None:
-                move(f, best)
-        reference = calibrate(geometry, state.tracks)
-    own, judged = state.own_misfits(labels, reference)
-    for f in np.flatnonzero(labels >= 0):
-        if judged[f] and own[f] > BAD:  # it breaks the calibrated geometry still: better missing than wrong
-            move(f, -1)
-        elif judged[f]:  # where the geometry can judge, its fit is the confidence
-            confidence[f] = float(np.clip(1 - own[f] / BAD, 0, 1))
-    return Labelling(labels, confidence)
+                state.move(int(f), best)
+    return calibrate(geometry, state.tracks)
 
 
-def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray, free) -> int | None:
+def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray) -> int | None:
     """The one free label among `candidates` that fits fragment f (misfit at most GOOD, any other
     over BAD), or None."""
     fits = []
     for m in candidates:
-        if free(f, m):
+        if state.free(f, int(m)):
             cost, n = state.misfit(f, int(m), reference)
             if n:
                 fits.append((cost, int(m)))
@@ -345,8 +364,7 @@ def _handed_pairs(geometry: Geometry) -> list[tuple[int, int]]:
     return sorted(pairs)
 
 
-def _mirrored(state: Labelled, geometry: Geometry, a: int, b: int, blocks: list[np.ndarray],
-              span: np.ndarray) -> list[np.ndarray]:
+def _mirrored(state: Labelled, geometry: Geometry, a: int, b: int, blocks: list[np.ndarray]) -> list[np.ndarray]:
     """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
     swapped: the tetrahedra that hold both lose their handedness as labelled, and all that hold
     either keep it with the two exchanged. Judged on `CALIBRATION_FRAMES` spread over the capture."""
@@ -364,7 +382,7 @@ def _mirrored(state: Labelled, geometry: Geometry, a: int, b: int, blocks: list[
     mirrored = judged & both[either]
     out = []
     for block in blocks:
-        inside = (frames >= span[block, 0].min()) & (frames <= span[block, 1].max())
+        inside = (frames >= state.spans[block, 0].min()) & (frames <= state.spans[block, 1].max())
         votes = mirrored[inside]
         if votes.sum() < VOTES:
             continue
