@@ -12,20 +12,13 @@ import numpy as np
 
 from autolabel import Trial, trial_bytes
 from autolabel.c3dio import _records
+from test_io import trc_text
 
 
 def trc(labels: list[str], rows: int, rate: str = "100", cell: str = "1") -> bytes:
     """A TRC file of `rows` frames of `labels`, every coordinate `cell` but the first one's 1."""
-    header = [
-        "PathFileType\t4\t(X/Y/Z)\tx.trc",
-        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-        f"{rate}\t{rate}\t{rows}\t{len(labels)}\tmm\t{rate}\t1\t{rows}",
-        "Frame#\tTime\t" + "\t\t\t".join(labels),
-        "\t\t" + "\t".join(f"X{i}\tY{i}\tZ{i}" for i in range(1, len(labels) + 1)),
-        "",
-    ]
     body = [f"{f}\t{(f - 1) / 100}\t1\t2\t3" + f"\t{cell}" * (3 * min(len(labels), 5) - 3) for f in range(1, rows + 1)]
-    return ("\n".join(header + body) + "\n").encode()
+    return trc_text(labels, body, rate)
 
 
 def c3d_at_rate(rate: float) -> bytes:
