@@ -4,7 +4,8 @@ from __future__ import annotations
 from datetime import date, datetime
 from typing import Any
 
-from sqlalchemy import ForeignKey, String, Text
+from sqlalchemy import ForeignKey, String, Text, UniqueConstraint, func, select
+from sqlalchemy.engine.default import DefaultExecutionContext
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from service.db import Base, utcnow
@@ -43,15 +44,38 @@ class Capture(Base):
     session: Mapped[CaptureSession] = relationship(back_populates="captures")
 
 
+def _next_number(context: DefaultExecutionContext) -> int:
+    """The capture's next revision number, its capture row locked (PostgreSQL) so that two
+    revisions of one capture are numbered one after the other."""
+    capture_id = context.get_current_parameters()["capture_id"]
+    connection = context.connection
+    connection.execute(select(Capture.id).where(Capture.id == capture_id).with_for_update())
+    latest = connection.scalar(select(func.max(LabellingResult.number))
+                               .where(LabellingResult.capture_id == capture_id))
+    return (latest or 0) + 1
+
+
 class LabellingResult(Base):
-    """A labelled capture: the labelled C3D and the report, and the model version that made it."""
+    """A revision of a capture's labelling (immutable): the labelled C3D and its report.
+
+    Revision 1, 2, ... per capture. A label job's result (`job_id` set, `parent` None) is the
+    labeller's; a correction or a restore (`job_id` None) derives from revision `parent`, keeps
+    its author, reason and edits, and the model version of the labelling it corrects.
+    """
 
     __tablename__ = "results"
+    __table_args__ = (UniqueConstraint("capture_id", "number"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     capture_id: Mapped[int] = mapped_column(ForeignKey("captures.id"), index=True)
+    number: Mapped[int] = mapped_column(default=_next_number)
+    parent: Mapped[int | None]
     model_version_id: Mapped[int] = mapped_column(ForeignKey("model_versions.id"), index=True)
-    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id"))
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
+    author: Mapped[str] = mapped_column(String(200), default="labeller")
+    reason: Mapped[str] = mapped_column(Text, default="")
+    edits: Mapped[list[Any]] = mapped_column(default=list)
+    """The edits (`autolabel.corrections`) that made this revision from its parent, as JSON."""
     labelled_sha256: Mapped[str] = mapped_column(ForeignKey("blobs.sha256"))
     report: Mapped[dict[str, Any]]
     created_at: Mapped[datetime] = mapped_column(default=utcnow)

@@ -25,4 +25,8 @@ class TrainingTrial(Base):
     """The marker labels found in the file."""
     frames: Mapped[int]
     rate: Mapped[float]
+    capture_id: Mapped[int | None] = mapped_column(ForeignKey("captures.id"), index=True)
+    """The capture this trial was promoted from (None: uploaded)."""
+    revision: Mapped[int | None]
+    """The capture's revision it holds."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)

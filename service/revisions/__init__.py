@@ -1,0 +1,1 @@
+"""Revisions of a capture's labelling: corrections, restores, reviews and promotion to training."""
