@@ -86,6 +86,7 @@ def load_models() -> MetaData:
     from service.jobs import models as _jobs  # noqa: F401
     from service.markersets import models as _markersets  # noqa: F401
     from service.registry import models as _registry  # noqa: F401
+    from service.revisions import models as _revisions  # noqa: F401
     from service.schedules import models as _schedules  # noqa: F401
     from service.sessions import models as _sessions  # noqa: F401
     from service.trials import models as _trials  # noqa: F401
