@@ -5,6 +5,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 from fastapi import Path as FastApiPath
+from sqlalchemy import select
 
 from service.deps import (Admin, DbSession, Limit, MarkerSetDep, ModelVersionDep, Offset, Operator,
                           Reader)
@@ -16,6 +17,7 @@ from service.registry import service as registry
 from service.registry.models import ModelVersion
 from service.registry.schemas import (AliasEventOut, AliasMove, AliasOut, ModelVersionOut, Rollback,
                                       TrainRequest)
+from service.revisions.service import CorrectionFigures, correction_figures
 from service.schemas import Page
 
 router = APIRouter(prefix="/marker-sets/{marker_set_id}/models", tags=["models"],
@@ -35,18 +37,24 @@ def list_models(key: Reader, marker_set: MarkerSetDep, session: DbSession,
                 limit: Limit = 50, offset: Offset = 0):
     """The marker set's versions, newest first, with the aliases that point at them."""
     aliases = registry.aliases_by_version(session, marker_set.id)
+    figures = correction_figures(session, select(ModelVersion.id)
+                                 .where(ModelVersion.marker_set_id == marker_set.id))
     return paginate(session, registry.versions(marker_set.id), ModelVersionOut, limit, offset,
-                    convert=lambda version: _version_out(version, aliases.get(version.id, [])))
+                    convert=lambda version: _version_out(version, aliases.get(version.id, []),
+                                                         figures.get(version.id)))
 
 
-def _version_out(version: ModelVersion, aliases: list[str]) -> ModelVersionOut:
-    return ModelVersionOut.model_validate(version).model_copy(update={"aliases": aliases})
+def _version_out(version: ModelVersion, aliases: list[str],
+                 figures: CorrectionFigures | None = None) -> ModelVersionOut:
+    return ModelVersionOut.model_validate(version).model_copy(update={
+        "aliases": aliases, "corrections": figures.out() if figures else None})
 
 
 @router.get("/{version}", response_model=ModelVersionOut, responses=problems(404))
 def get_model(key: Reader, version: ModelVersionDep, session: DbSession) -> ModelVersionOut:
     """One version: its lineage (training job, the trials and their hashes), metrics, aliases."""
-    return _version_out(version, registry.alias_names(session, version))
+    return _version_out(version, registry.alias_names(session, version),
+                        correction_figures(session, [version.id]).get(version.id))
 
 
 @router.post("/{version}/archive", response_model=ModelVersionOut, responses=problems(404, 409))

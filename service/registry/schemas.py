@@ -9,6 +9,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from autolabel.params import TrainingParams
+from service.revisions.schemas import CorrectionsOut
 from service.schemas import Out, Text
 
 TrialId = Annotated[int, Field(ge=1, le=2**31 - 1)]
@@ -64,6 +65,8 @@ class ModelVersionOut(Out):
     archived: bool
     created_at: datetime
     aliases: list[str] = Field(default_factory=list, description="aliases that point here")
+    corrections: CorrectionsOut | None = Field(None, description="how much of its labelling people "
+                                               "corrected (None: it has labelled nothing yet)")
 
 
 class AliasMove(BaseModel):
