@@ -98,7 +98,8 @@ def train(context: JobContext) -> Save:
     artifact = io.BytesIO()
     model.save(artifact)
     dataset = [{"trial_id": row.id, "sha256": row.blob_sha256, "subject": row.subject,
-                "file_name": row.file_name} for row, _ in files]
+                "file_name": row.file_name, "capture_id": row.capture_id, "revision": row.revision}
+               for row, _ in files]
 
     def save(session) -> dict[str, Any]:
         version = registry.create_version(
