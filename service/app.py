@@ -24,6 +24,7 @@ from service.metrics import router as metrics
 from service.registry.router import aliases
 from service.registry.router import router as models
 from service.registry.service import NoTrials, RegistryError, UnknownVersion
+from service.revisions.router import router as revisions
 from service.schedules.router import router as schedules
 from service.schedules.service import BadSchedule
 from service.sessions.router import router as sessions
@@ -115,7 +116,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     answer(app, UnknownVersion, 404, "not-found")
     answer(app, NoTrials, 422, "no-trials")
     answer(app, RegistryError, 409, "conflict")
-    for router in (health, marker_sets, trials, models, aliases, sessions, jobs, schedules, keys):
+    for router in (health, marker_sets, trials, models, aliases, sessions, revisions, jobs, schedules,
+                   keys):
         app.include_router(router, prefix="/api/v1")
     app.include_router(metrics)
     ui.install(app)

@@ -16,6 +16,8 @@ from sqlalchemy.orm import Session
 
 from service.deps import DbSession, Reader
 from service.jobs.models import STATES, Job
+from service.registry.models import ModelVersion
+from service.revisions.service import correction_figures
 from service.sessions.models import Capture, LabellingResult
 
 BUCKETS = (0.1, 0.5, 1, 5, 10, 30, 60, 300, 900, 3600)
@@ -30,7 +32,8 @@ def _seconds(start, end, dialect: str):
 
 
 class DatabaseCollector(Collector):
-    """Queue depth per state and kind, job durations, failures and labelled frames."""
+    """Queue depth per state and kind, job durations, failures, labelled frames, and per model
+    version how much of its labelling people corrected."""
 
     def __init__(self, session: Session):
         self.session = session
@@ -55,7 +58,8 @@ class DatabaseCollector(Collector):
             .where(Job.state == "succeeded", Job.started_at.is_not(None))
             .group_by(Job.kind)).all()
         labelled = session.scalar(select(func.coalesce(func.sum(Capture.frames), 0))
-                                  .join(LabellingResult, LabellingResult.capture_id == Capture.id))
+                                  .join(LabellingResult, LabellingResult.capture_id == Capture.id)
+                                  .where(LabellingResult.job_id.is_not(None)))  # corrections label nothing
         for kind in sorted({kind for _, kind in counts}):
             for state in STATES:
                 depth.add_metric([state, kind], counts.get((state, kind), 0))
@@ -64,7 +68,26 @@ class DatabaseCollector(Collector):
             buckets = [(str(float(b)), n) for b, n in zip(BUCKETS, cumulative)]
             durations.add_metric([kind], [*buckets, ("+Inf", count)], sum_value=total)
         frames.add_metric([], labelled)
-        yield from (depth, failures, durations, frames)
+        yield from (depth, failures, durations, frames, *self._corrections(session))
+
+    @staticmethod
+    def _corrections(session: Session) -> Iterator:
+        version = ["marker_set", "version"]
+        edits = GaugeMetricFamily("autolabel_model_corrections_per_100_frames",
+                                  "Edits people made per 100 frames a model version labelled.", labels=version)
+        unedited = GaugeMetricFamily("autolabel_model_accepted_unedited_ratio",
+                                     "Share of a model version's reviewed captures accepted as labelled.",
+                                     labels=version)
+        figures = correction_figures(session)
+        names = session.execute(select(ModelVersion.id, ModelVersion.marker_set_id, ModelVersion.version)
+                                .where(ModelVersion.id.in_(list(figures))))
+        for version_id, marker_set_id, number in names:
+            shown = figures[version_id].out()
+            if shown.per_100_frames is not None:
+                edits.add_metric([str(marker_set_id), str(number)], shown.per_100_frames)
+            if shown.accepted_unedited is not None:
+                unedited.add_metric([str(marker_set_id), str(number)], shown.accepted_unedited)
+        return edits, unedited
 
 
 router = APIRouter()

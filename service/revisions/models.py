@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Literal, get_args
 
 from sqlalchemy import ForeignKey, String
 from sqlalchemy.orm import Mapped, mapped_column, relationship
@@ -9,7 +10,8 @@ from sqlalchemy.orm import Mapped, mapped_column, relationship
 from service.db import Base, one_of, utcnow
 from service.sessions.models import LabellingResult
 
-REVIEW_STATES = ("accepted", "needs-work")
+ReviewState = Literal["accepted", "needs-work"]
+REVIEW_STATES = get_args(ReviewState)
 
 
 class Review(Base):

@@ -26,13 +26,11 @@ from service.errors import Problem, problems
 from service.pagination import paginate
 from service.registry import service as registry
 from service.schemas import Name, Page, Text
-from service.sessions.models import Capture, CaptureSession
+from service.sessions.models import CaptureSession
 from service.jobs.models import Job
-from service.markersets.models import MarkerSet
 from service.jobs.schemas import JobOut
 from service.sessions.schemas import CaptureOut, Relabel, SessionOut, SessionSummaryOut
-from service.sessions.service import (add_capture, capture_out, label_capture, latest_result,
-                                      session_out)
+from service.sessions.service import add_capture, capture_out, label_capture, revision, session_out
 from service.uploads import CaptureLimits, read_uploads
 
 router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422),
@@ -120,21 +118,17 @@ def relabel_session(key: Operator, lab_session: SessionDep, body: Relabel,
     return [label_capture(session, capture, version_id) for capture in lab_session.captures]
 
 
-def _result(session, capture: Capture):
-    result = latest_result(session, capture)
-    if result is None:
-        state = capture_out(session, capture).state
-        raise Problem(404, f"capture {capture.id} has no labelling result yet (it is {state})",
-                      kind="not-labelled")
-    return result
+RevisionNumber = Annotated[int | None, Query(alias="revision", ge=1, le=2**31 - 1,
+                                              description="the revision (default: the latest)")]
 
 
 @router.get("/captures/{capture_id}/labelled.c3d", response_class=StreamingResponse,
             responses={200: {"content": {"application/octet-stream": {}},
                              "description": "the labelled C3D file"}})
-def download_labelled(key: Reader, capture: CaptureDep, session: DbSession, request: Request):
-    """The latest labelled C3D of the capture."""
-    result = _result(session, capture)
+def download_labelled(key: Reader, capture: CaptureDep, session: DbSession, request: Request,
+                      revision_number: RevisionNumber = None):
+    """The labelled C3D of the capture's latest revision, or of `revision`."""
+    result = revision(session, capture, revision_number)
     name = f"{PurePath(capture.file_name).stem}.labelled.c3d"
     return StreamingResponse(blobs.stream(request.app.state.db, result.labelled_sha256),
                              media_type="application/octet-stream",
@@ -149,37 +143,43 @@ def _attachment(name: str) -> str:
 
 
 @router.get("/captures/{capture_id}/report")
-def get_report(key: Reader, capture: CaptureDep, session: DbSession) -> Report:
-    """The latest labelling report: per marker how much was labelled and filled, sections."""
-    return _result(session, capture).report
+def get_report(key: Reader, capture: CaptureDep, session: DbSession,
+               revision_number: RevisionNumber = None) -> Report:
+    """The report of the latest revision (or of `revision`): per marker how much was labelled
+    and filled, the fragments, the sections."""
+    return revision(session, capture, revision_number).report
 
 
 TRAJECTORIES_CACHE_BYTES = 64 * 1024 * 1024  # playback bodies kept in memory, newest first
-_trajectories: OrderedDict[tuple[str, tuple[str, ...]], bytes] = OrderedDict()
+_trajectories: OrderedDict[tuple[str, int], bytes] = OrderedDict()
 _trajectories_lock = threading.Lock()
 
 
 @router.get("/captures/{capture_id}/trajectories", response_class=Response,
             responses={200: {"content": {"application/json": {}}, "description": "the positions"}})
-def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limits: CaptureLimits) -> Response:
-    """The labelled markers' positions per frame for playback: `{labels, rate, frames, positions}`,
-    where `positions[frame][marker]` is `[x, y, z]` in mm, or null where the marker has no value.
+def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limits: CaptureLimits,
+                     revision_number: RevisionNumber = None) -> Response:
+    """The positions per frame of the latest revision (or of `revision`), for playback:
+    `{labels, rate, frames, positions, filled, revision}`. `labels` are the marker set's, then
+    the revision's unlabelled points `*N`; `positions[frame][point]` is `[x, y, z]` in mm, or
+    null where the point has no value; `filled` gives each label's filled `[start, stop)` ranges.
 
-    A labelled file never changes, so its body is built once and kept (within
+    A revision never changes, so its body is built once and kept (within
     `TRAJECTORIES_CACHE_BYTES`), not rebuilt for every request.
     """
-    result = _result(session, capture)
-    labels = session.get(MarkerSet, capture.session.marker_set_id).labels
-    cache_key = (result.labelled_sha256, tuple(labels))
+    result = revision(session, capture, revision_number)
+    cache_key = (result.labelled_sha256, result.number)
     with _trajectories_lock:
         body = _trajectories.get(cache_key)
     if body is None:
-        trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), markers=labels,
-                           limits=limits)
+        trial = read_trial("labelled.c3d", blobs.read(session, result.labelled_sha256), limits=limits)
         points = np.round(trial.points, 1)
         positions = [[None if np.isnan(p[0]) else p.tolist() for p in frame] for frame in points]
-        body = json.dumps({"labels": labels, "rate": trial.rate, "frames": trial.n_frames,
-                           "positions": positions}, separators=(",", ":")).encode()
+        filled = {label: [[start, stop] for start, stop, _ in marker["gaps_filled"]]
+                  for label, marker in result.report["markers"].items()}
+        body = json.dumps({"labels": trial.labels, "rate": trial.rate, "frames": trial.n_frames,
+                           "positions": positions, "filled": filled, "revision": result.number},
+                          separators=(",", ":")).encode()
     with _trajectories_lock:
         _trajectories[cache_key] = body
         _trajectories.move_to_end(cache_key)
@@ -190,9 +190,10 @@ def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limit
 
 @router.get("/captures/{capture_id}/marker-count.png", response_class=Response,
             responses={200: {"content": {"image/png": {}}, "description": "the plot"}})
-def marker_count_plot(key: Reader, capture: CaptureDep, session: DbSession):
+def marker_count_plot(key: Reader, capture: CaptureDep, session: DbSession,
+                      revision_number: RevisionNumber = None):
     """Visible points per frame, the sections, and the trusted seed frames (the paper's Fig. 6)."""
-    report = _result(session, capture).report
+    report = revision(session, capture, revision_number).report
     return Response(_plot(report, capture.file_name), media_type="image/png")
 
 

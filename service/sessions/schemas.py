@@ -7,19 +7,31 @@ from typing import Literal
 from pydantic import BaseModel, Field
 
 from service.jobs.schemas import JobOut
+from service.revisions.models import ReviewState
 from service.schemas import Out
 
 CaptureState = Literal["pending", "queued", "scheduled", "running", "labelled", "failed", "cancelled"]
 
 
 class ResultOut(Out):
-    """The latest labelling of a capture, and the model version that made it."""
+    """The latest revision of a capture's labelling, and the model version whose labelling it
+    is (`job_id` None: a correction or a restore)."""
 
     id: int
+    number: int
     model_version_id: int
     version: int
-    job_id: int
+    job_id: int | None
     created_at: dt.datetime
+
+
+class ReviewOut(BaseModel):
+    """The review of a capture: its state, the revision reviewed, by whom and when."""
+
+    state: ReviewState
+    revision: int
+    author: str
+    at: dt.datetime
 
 
 class CaptureOut(Out):
@@ -34,6 +46,8 @@ class CaptureOut(Out):
     state: CaptureState
     job: JobOut | None
     result: ResultOut | None
+    revision: int | None = Field(description="the latest revision's number (None: not labelled)")
+    review: ReviewOut | None
 
 
 class SessionSummaryOut(Out):

@@ -4,15 +4,17 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from sqlalchemy import Row, func, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, joinedload
 
 from service.blobs import service as blobs
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
 from service.jobs.schemas import JobOut
+from service.errors import Problem
 from service.registry.models import ModelVersion
+from service.revisions.models import Review
 from service.sessions.models import Capture, CaptureSession, LabellingResult
-from service.sessions.schemas import CaptureOut, ResultOut, SessionOut, SessionSummaryOut
+from service.sessions.schemas import CaptureOut, ResultOut, ReviewOut, SessionOut, SessionSummaryOut
 
 if TYPE_CHECKING:
     from service.uploads import Upload
@@ -44,10 +46,39 @@ def label_capture(session: Session, capture: Capture, model_version_id: int | No
 
 
 def latest_result(session: Session, capture: Capture) -> LabellingResult | None:
-    """The capture's newest labelling result, if any."""
+    """The capture's latest revision, if any."""
     query = (select(LabellingResult).where(LabellingResult.capture_id == capture.id)
-             .order_by(LabellingResult.id.desc()).limit(1))
+             .order_by(LabellingResult.number.desc()).limit(1))
     return session.scalars(query).first()
+
+
+def revision(session: Session, capture: Capture, number: int | None = None) -> LabellingResult:
+    """The capture's revision `number` (None: the latest); a 404 problem if it has none such."""
+    if number is None:
+        result = latest_result(session, capture)
+    else:
+        result = session.scalars(select(LabellingResult).where(
+            LabellingResult.capture_id == capture.id, LabellingResult.number == number)).one_or_none()
+    if result is None and number is None:
+        state = capture_out(session, capture).state
+        raise Problem(404, f"capture {capture.id} has no labelling result yet (it is {state})",
+                      kind="not-labelled")
+    if result is None:
+        raise Problem(404, f"capture {capture.id} has no revision {number}", kind="not-found")
+    return result
+
+
+def latest_reviews(session: Session, capture_ids: list[int]) -> dict[int, Review]:
+    """The newest review of each of the captures that has one, with the revision reviewed."""
+    newest = (select(func.max(Review.id)).where(Review.capture_id.in_(capture_ids))
+              .group_by(Review.capture_id))
+    query = select(Review).where(Review.id.in_(newest)).options(joinedload(Review.result))
+    return {review.capture_id: review for review in session.scalars(query)}
+
+
+def review_out(review: Review) -> ReviewOut:
+    return ReviewOut(state=review.state, revision=review.result.number, author=review.author,
+                     at=review.created_at)
 
 
 def capture_out(session: Session, capture: Capture) -> CaptureOut:
@@ -56,22 +87,24 @@ def capture_out(session: Session, capture: Capture) -> CaptureOut:
 
 
 def capture_outs(session: Session, captures: list[Capture]) -> list[CaptureOut]:
-    """The captures as the API shows them, in two queries however many they are."""
+    """The captures as the API shows them, in three queries however many they are."""
     job_ids = [capture.job_id for capture in captures if capture.job_id]
     jobs = {job.id: job for job in session.scalars(select(Job).where(Job.id.in_(job_ids)))}
     newest = (select(func.max(LabellingResult.id))
               .where(LabellingResult.capture_id.in_([capture.id for capture in captures]))
               .group_by(LabellingResult.capture_id))
     results = {row.capture_id: row for row in session.execute(
-        select(LabellingResult.capture_id, LabellingResult.id, LabellingResult.model_version_id,
-               ModelVersion.version, LabellingResult.job_id, LabellingResult.created_at)
+        select(LabellingResult.capture_id, LabellingResult.id, LabellingResult.number,
+               LabellingResult.model_version_id, ModelVersion.version, LabellingResult.job_id,
+               LabellingResult.created_at)
         .join(ModelVersion, ModelVersion.id == LabellingResult.model_version_id)
         .where(LabellingResult.id.in_(newest)))}
-    return [_capture_out(capture, jobs.get(capture.job_id), results.get(capture.id))
+    reviews = latest_reviews(session, [capture.id for capture in captures])
+    return [_capture_out(capture, jobs.get(capture.job_id), results.get(capture.id), reviews.get(capture.id))
             for capture in captures]
 
 
-def _capture_out(capture: Capture, job: Job | None, result: Row | None) -> CaptureOut:
+def _capture_out(capture: Capture, job: Job | None, result: Row | None, review: Review | None) -> CaptureOut:
     if job is None:
         state = "labelled" if result else "pending"
     else:
@@ -79,7 +112,9 @@ def _capture_out(capture: Capture, job: Job | None, result: Row | None) -> Captu
     return CaptureOut(id=capture.id, session_id=capture.session_id, file_name=capture.file_name,
                       sha256=capture.blob_sha256, frames=capture.frames, rate=capture.rate,
                       state=state, job=JobOut.model_validate(job) if job else None,
-                      result=ResultOut.model_validate(result) if result else None)
+                      result=ResultOut.model_validate(result) if result else None,
+                      revision=result.number if result else None,
+                      review=review_out(review) if review else None)
 
 
 def session_out(session: Session, lab_session: CaptureSession) -> SessionOut:

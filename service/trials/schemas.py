@@ -21,4 +21,6 @@ class TrialOut(Out):
     labels_found: list[str] = Field(validation_alias="labels")
     labels_missing: list[str] = Field(default_factory=list,
                                       description="labels of the marker set the file lacks")
+    capture_id: int | None = Field(None, description="the capture it was promoted from (None: uploaded)")
+    revision: int | None = Field(None, description="the capture's revision it holds")
     created_at: datetime

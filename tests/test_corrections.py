@@ -1,0 +1,165 @@
+"""Corrections of a labelled capture: every edit on a real trial (autolabel.corrections), and the
+corrections, revisions, restore and review API over HTTP on SQLite and PostgreSQL."""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from autolabel import read_trial, trial_bytes
+from autolabel.corrections import Assign, EditError, Fill, RemoveFill, Swap, Unlabel, correct
+from autolabel.fill import spline_fill
+
+FRAMES = 200
+SWAPPED = ("LCAL", "LTOE", 20, 40)  # the labelling's error: these two labels exchanged over [20, 40)
+FILLED = ("LASI", 50, 60)  # a gap the labeller filled with the spline
+GAP = ("RASI", 100, 110)  # a gap left
+GHOST = ("LMT5", 150, FRAMES)  # the labeller left LMT5's samples of these frames unlabelled, as *0
+
+
+@dataclasses.dataclass
+class Labelled:
+    truth: object
+    trial: object
+    report: dict
+    markers: list[str]
+
+    def column(self, trial, label):
+        return trial.points[:, trial.labels.index(label)]
+
+    def truth_of(self, label):
+        return self.truth.points[:, self.markers.index(label)]
+
+
+@pytest.fixture(scope="module")
+def labelled(data) -> Labelled:
+    """A labelled capture as `Labeller.label` returns one, made from the first frames of a real
+    trial: one swap, one filled gap, one gap left and one unlabelled stretch (`*0`)."""
+    truth = read_trial(data / "hamner2013-running" / "subject01" / "Run_3.trc")
+    truth = dataclasses.replace(truth, points=truth.points[:FRAMES])
+    markers = list(truth.labels)
+    points = np.concatenate([truth.points, np.full((FRAMES, 1, 3), np.nan)], axis=1)
+    index = markers.index
+    a, b, start, stop = SWAPPED
+    points[start:stop, [index(a), index(b)]] = points[start:stop, [index(b), index(a)]]
+    label, start, stop = GHOST
+    points[start:stop, -1], points[start:stop, index(label)] = points[start:stop, index(label)], np.nan
+    label, start, stop = GAP
+    points[start:stop, index(label)] = np.nan
+    label, start, stop = FILLED
+    points[start:stop, index(label)] = np.nan
+    points[start:stop, index(label)] = spline_fill(points[:, index(label)], start, stop)
+    filled = np.zeros(points.shape[:2], bool)
+    filled[start:stop, index(label)] = True
+    trial = dataclasses.replace(truth, labels=markers + ["*0"], points=points, filled=filled, source=None)
+    report = {"file": "capture.c3d", "frames": FRAMES, "first_frame": 1, "rate": truth.rate,
+              "vertical_axis": "y", "heading_degrees": 0.0, "point_counts": [], "sections": [],
+              "markers": {m: {"labelled": 0.0, "gaps_filled": [], "gaps_left": []} for m in markers},
+              "fragments": [], "unlabelled_fragments": 0, "doubtful_frames": [[20, 40]]}
+    report["markers"][label]["gaps_filled"] = [(start, stop, "spline")]
+    trial, report = correct(trial, report, markers, [])  # its report, rebuilt from the samples
+    return Labelled(truth, trial, json.loads(json.dumps(report)), markers)
+
+
+def test_no_edit_keeps_the_labelling_and_rebuilds_its_report(labelled):
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers, [])
+    assert trial.labels == labelled.trial.labels and np.array_equal(trial.points, labelled.trial.points, equal_nan=True)
+    assert json.loads(json.dumps(report)) == labelled.report
+    assert report["markers"]["LASI"] == {"labelled": 0.95, "gaps_filled": [(50, 60, "spline")], "gaps_left": []}
+    assert report["markers"]["RASI"]["gaps_left"] == [(100, 110)]
+    assert report["markers"]["LMT5"]["labelled"] == 0.75 and report["unlabelled_fragments"] == 1
+    assert report["doubtful_frames"] == [[20, 40]]
+    assert np.flatnonzero(trial.filled.any(axis=0)).tolist() == [labelled.markers.index("LASI")]
+
+
+def test_swap_exchanges_two_labels_over_the_range(labelled):
+    a, b, start, stop = SWAPPED
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers,
+                            [Swap(labels=(a, b), start=start, stop=stop)])
+    for label in (a, b):
+        assert np.array_equal(labelled.column(trial, label), labelled.truth_of(label))
+    parts = [(f["start"], f["stop"], f["confidence"]) for f in report["fragments"] if f["label"] == a]
+    assert parts == [(0, 20, 1.0), (20, 40, 1.0), (40, FRAMES, 1.0)]
+
+
+def test_assign_gives_an_unlabelled_point_its_label(labelled):
+    label, start, stop = GHOST
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers, [Assign(point="*0", label=label)])
+    assert np.array_equal(labelled.column(trial, label), labelled.truth_of(label))
+    assert "*0" not in trial.labels and report["unlabelled_fragments"] == 0
+    assert report["markers"][label]["labelled"] == 1.0
+
+    # over a range; the label's own samples there become a new unlabelled point
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers,
+                            [Assign(point="*0", label="LTOE", start=160, stop=170)])
+    assert trial.labels[-2:] == ["*0", "*1"]
+    assert np.array_equal(labelled.column(trial, "LTOE")[160:170], labelled.truth_of(label)[160:170])
+    assert np.array_equal(labelled.column(trial, "*1")[160:170], labelled.truth_of("LTOE")[160:170])
+    assert np.isnan(labelled.column(trial, "*0")[160:170]).all()
+
+
+def test_unlabel_turns_a_label_back_into_a_point(labelled):
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers,
+                            [Unlabel(label="LASI", start=40, stop=70)])
+    lasi = labelled.truth_of("LASI")
+    assert np.isnan(labelled.column(trial, "LASI")[40:70]).all()
+    assert np.array_equal(labelled.column(trial, "*1")[40:50], lasi[40:50])
+    assert np.isnan(labelled.column(trial, "*1")[50:60]).all(), "the fill is dropped, not a point"
+    assert report["markers"]["LASI"] == {"labelled": 0.85, "gaps_filled": [], "gaps_left": [(40, 70)]}
+    assert report["unlabelled_fragments"] == 3  # *0, and *1's two stretches
+
+
+def test_remove_fill_and_fill_with_each_method(labelled):
+    label, start, stop = FILLED
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers,
+                            [RemoveFill(label=label, start=0, stop=FRAMES)])
+    assert np.isnan(labelled.column(trial, label)[start:stop]).all() and not trial.filled.any()
+    assert report["markers"][label] == {"labelled": 0.95, "gaps_filled": [], "gaps_left": [(start, stop)]}
+
+    label, start, stop = GAP
+    truth = labelled.truth_of(label)[start:stop]
+    for method, within in (("spline", 10.0), ("regression", 5.0), ("rigid", 10.0)):
+        trial, report = correct(labelled.trial, labelled.report, labelled.markers,
+                                [Fill(label=label, start=start - 5, stop=stop + 5, method=method)])
+        error = np.linalg.norm(labelled.column(trial, label)[start:stop] - truth, axis=1).max()
+        assert error < within, (method, error)
+        assert report["markers"][label]["gaps_filled"] == [(start, stop, method)]
+        assert trial.filled[start:stop, trial.labels.index(label)].all()
+
+
+def test_edits_apply_in_order_and_round_trip_through_c3d(labelled):
+    a, b, start, stop = SWAPPED
+    edits = [Swap(labels=(a, b), start=start, stop=stop), Assign(point="*0", label="LMT5"),
+             Fill(label="RASI", start=100, stop=110, method="regression"), Unlabel(label="C7", start=0, stop=10),
+             Assign(point="*1", label="C7")]
+    trial, report = correct(labelled.trial, labelled.report, labelled.markers, edits)
+    again = read_trial("corrected.c3d", trial_bytes(trial, "c3d"))
+    assert again.labels == labelled.markers
+    measured = ~np.isnan(labelled.truth.points) & ~trial.filled[..., None]
+    assert np.allclose(again.points[measured], labelled.truth.points[measured], atol=1e-3)
+    assert trial.filled.sum() == 20  # LASI's spline and RASI's regression
+    assert report["markers"]["C7"]["labelled"] == 1.0
+
+
+@pytest.mark.parametrize("edit, message", [
+    (Swap(labels=("LASI", "XX"), start=0, stop=5), "label 'XX' is not in the marker set"),
+    (Swap(labels=("LASI", "LASI"), start=0, stop=5), "swaps 'LASI' with itself"),
+    (Swap(labels=("LASI", "RASI"), start=190, stop=201), r"frames \[190, 201\) are not a range within the capture's frames \[0, 200\)"),
+    (Unlabel(label="RASI", start=-1, stop=5), r"frames \[-1, 5\)"),
+    (Unlabel(label="RASI", start=100, stop=110), r"'RASI' has no samples in frames \[100, 110\)"),
+    (Assign(point="*7", label="LASI"), "point '\\*7' does not exist"),
+    (Assign(point="*0", label="LASI", start=3), "give both start and stop, or neither"),
+    (Assign(point="*0", label="LASI", start=0, stop=100), r"point '\*0' has no samples in frames \[0, 100\)"),
+    (RemoveFill(label="RASI", start=0, stop=200), "'RASI' has no filled samples"),
+    (Fill(label="RASI", start=0, stop=100, method="spline"), r"'RASI' has no gap in frames \[0, 100\)"),
+    (Fill(label="RASI", start=105, stop=120, method="spline"), r"frames \[105, 120\) cut the gap \[100, 110\)"),
+    (Fill(label="LMT5", start=140, stop=200, method="rigid"), r"the gap \[150, 200\) of 'LMT5' reaches the capture's end"),
+])
+def test_an_edit_that_cannot_apply_names_itself_and_applies_nothing(labelled, edit, message):
+    before = labelled.trial.points.copy()
+    with pytest.raises(EditError, match=rf"^edit 1 \({edit.op}\): {message}") as raised:
+        correct(labelled.trial, labelled.report, labelled.markers, [Swap(labels=("LCAL", "LTOE"), start=0, stop=5), edit])
+    assert raised.value.index == 1 and raised.value.op == edit.op
+    assert np.array_equal(labelled.trial.points, before, equal_nan=True)
