@@ -3,10 +3,14 @@ corrections, revisions, restore and review API over HTTP on SQLite and PostgreSQ
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 
+import httpx
 import numpy as np
 import pytest
+from sqlalchemy import text
+from sqlalchemy.exc import DBAPIError
 
 from autolabel import read_trial, trial_bytes
 from autolabel.corrections import Assign, EditError, Fill, RemoveFill, Swap, Unlabel, correct
@@ -163,3 +167,143 @@ def test_an_edit_that_cannot_apply_names_itself_and_applies_nothing(labelled, ed
         correct(labelled.trial, labelled.report, labelled.markers, [Swap(labels=("LCAL", "LTOE"), start=0, stop=5), edit])
     assert raised.value.index == 1 and raised.value.op == edit.op
     assert np.array_equal(labelled.trial.points, before, equal_nan=True)
+
+
+# ------------------------------------------------------------------------------------ the API
+def store_labelling(db, capture_id: int, labelled: Labelled) -> None:
+    """The labelled capture as a label job's result (the labeller's revision 1), from a stand-in
+    model version."""
+    from service.blobs import service as blobs
+    from service.registry import service as registry
+    from service.sessions.models import Capture, LabellingResult
+    from service.sessions.service import label_capture
+
+    with db.transaction() as session:
+        capture = session.get(Capture, capture_id)
+        version = registry.create_version(session, capture.session.marker_set_id, params={},
+                                          library_versions={}, dataset=[], metrics={},
+                                          artifact_sha256=blobs.store_bytes(session, b"model").sha256)
+        job = label_capture(session, capture, version.id)
+        session.add(LabellingResult(capture_id=capture.id, model_version_id=version.id, job_id=job.id,
+                                    report=labelled.report,
+                                    labelled_sha256=blobs.store_bytes(session, trial_bytes(labelled.trial, "c3d")).sha256))
+
+
+def problem(response, status: int, kind: str) -> dict:
+    assert response.status_code == status, response.text
+    body = response.json()
+    assert body["type"] == f"urn:autolabel:problem:{kind}", body
+    return body
+
+
+def test_corrections_revisions_restore_and_review(db, api, api_server, labelled):
+    admin, operator, reader = api("admin"), api("operator"), api("reader")
+    ms = admin.post("/marker-sets", json={"name": "running", "labels": labelled.markers}).json()
+    capture_file = ("files", ("capture.c3d", trial_bytes(labelled.truth, "c3d"), "application/octet-stream"))
+    lab = operator.post(f"/marker-sets/{ms['id']}/sessions?when=nightly", files=[capture_file],
+                        data={"name": "monday", "subject": "subject01"}).json()
+    capture_id = lab["captures"][0]["id"]
+    url = f"/captures/{capture_id}"
+    problem(operator.post(f"{url}/corrections", json={"edits": [{"op": "unlabel", "label": "C7", "start": 0, "stop": 1}]}),
+            404, "not-labelled")
+    store_labelling(db, capture_id, labelled)
+    shown = reader.get(url).json()
+    assert (shown["revision"], shown["review"], shown["result"]["number"]) == (1, None, 1)
+    (first,) = reader.get(f"{url}/revisions").json()
+    assert (first["number"], first["parent"], first["author"], first["edits"], first["model_version"]) == \
+        (1, None, "labeller", [], 1)
+
+    # validation: the edit, and what is wrong with it; nothing is stored
+    swap = {"op": "swap", "labels": ["LCAL", "LTOE"], "start": 20, "stop": 40}
+    for bad, message in [
+        ({"op": "swap", "labels": ["LASI", "XX"], "start": 0, "stop": 5}, "edit 1 (swap): label 'XX' is not in the marker set"),
+        ({"op": "unlabel", "label": "C7", "start": 190, "stop": 201},
+         "edit 1 (unlabel): frames [190, 201) are not a range within the capture's frames [0, 200)"),
+        ({"op": "assign", "point": "*7", "label": "C7"}, "edit 1 (assign): point '*7' does not exist in this revision"),
+    ]:
+        body = problem(operator.post(f"{url}/corrections", json={"edits": [swap, bad]}), 422, "invalid-edit")
+        assert body["detail"] == message and body["errors"][0]["edit"] == 1, body
+    body = problem(operator.post(f"{url}/corrections", json={"edits": [swap, {"op": "rename", "label": "C7"}]}),
+                   422, "invalid-request")
+    assert body["errors"][0]["location"][:3] == ["body", "edits", 1], body
+    assert reader.post(f"{url}/corrections", json={"edits": [swap]}).status_code == 403
+    assert len(reader.get(f"{url}/revisions").json()) == 1, "a refused correction stores nothing"
+
+    # every edit, then a second correction on top of it
+    edits = [swap, {"op": "assign", "point": "*0", "label": "LMT5"},
+             {"op": "fill", "label": "RASI", "start": 95, "stop": 115, "method": "regression"},
+             {"op": "unlabel", "label": "C7", "start": 0, "stop": 10},
+             {"op": "assign", "point": "*1", "label": "C7", "start": 0, "stop": 10}]
+    made = operator.post(f"{url}/corrections", json={"reason": "the left foot", "edits": edits})
+    assert made.status_code == 201, made.text
+    second = made.json()
+    assert (second["number"], second["parent"], second["author"], second["reason"]) == \
+        (2, 1, "test operator", "the left foot")
+    assert second["edits"][1] == {"op": "assign", "point": "*0", "label": "LMT5", "start": None, "stop": None}
+    third = operator.post(f"{url}/corrections", json={"edits": [
+        {"op": "remove-fill", "label": "LASI", "start": 45, "stop": 65},
+        {"op": "fill", "label": "LASI", "start": 50, "stop": 60, "method": "rigid"}]}).json()
+    assert (third["number"], third["parent"]) == (3, 2)
+
+    latest = read_trial("labelled.c3d", reader.get(f"{url}/labelled.c3d").content)
+    assert latest.labels == labelled.markers
+    report = reader.get(f"{url}/report").json()
+    assert report["markers"]["RASI"]["gaps_filled"] == [[100, 110, "regression"]]
+    assert report["markers"]["LASI"]["gaps_filled"] == [[50, 60, "rigid"]]
+    assert report["markers"]["LMT5"]["labelled"] == 1.0 and report["unlabelled_fragments"] == 0
+    measured = ~np.isnan(labelled.truth.points)
+    measured[50:60, labelled.markers.index("LASI")] = measured[100:110, labelled.markers.index("RASI")] = False
+    assert np.allclose(latest.points[measured], labelled.truth.points[measured], atol=1e-3)
+    original = read_trial("labelled.c3d", reader.get(f"{url}/labelled.c3d?revision=1").content)
+    assert original.labels == labelled.markers + ["*0"]
+    assert reader.get(f"{url}/report?revision=1").json() == labelled.report
+    problem(reader.get(f"{url}/report?revision=9"), 404, "not-found")
+
+    now = reader.get(f"{url}/trajectories").json()
+    assert (now["labels"], now["revision"], now["frames"]) == (labelled.markers, 3, FRAMES)
+    assert now["filled"]["LASI"] == [[50, 60]] and now["filled"]["C7"] == []
+    then = reader.get(f"{url}/trajectories?revision=1").json()
+    assert then["labels"] == labelled.markers + ["*0"] and then["revision"] == 1
+    assert then["positions"][150][-1] == pytest.approx(labelled.truth_of("LMT5")[150].round(1).tolist(), abs=0.06)
+    assert then["positions"][150][labelled.markers.index("LMT5")] is None
+
+    # restore: a new revision equal to the one named, the history kept
+    restored = operator.post(f"{url}/revisions/1/restore", json={"reason": "start again"})
+    assert restored.status_code == 201, restored.text
+    assert {k: restored.json()[k] for k in ("number", "parent", "reason", "edits")} == \
+        {"number": 4, "parent": 1, "reason": "start again", "edits": []}
+    assert reader.get(f"{url}/labelled.c3d").content == reader.get(f"{url}/labelled.c3d?revision=1").content
+    assert operator.post(f"{url}/revisions/3/restore").json()["reason"] == "restore revision 3"
+    assert [r["number"] for r in reader.get(f"{url}/revisions").json()] == [1, 2, 3, 4, 5]
+    problem(operator.post(f"{url}/revisions/8/restore"), 404, "not-found")
+
+    # review, and promotion only of an accepted latest revision
+    problem(operator.post(f"{url}/promote-to-training"), 409, "not-accepted")
+    review = operator.post(f"{url}/review", json={"state": "needs-work", "revision": 1})
+    assert review.status_code == 201 and review.json()["revision"] == 1
+    assert "its review is needs-work" in problem(operator.post(f"{url}/promote-to-training"), 409, "not-accepted")["detail"]
+    accepted = operator.post(f"{url}/review", json={"state": "accepted"}).json()
+    assert (accepted["state"], accepted["revision"], accepted["author"]) == ("accepted", 5, "test operator")
+    shown = reader.get(url).json()
+    assert shown["revision"] == 5 and shown["review"] == accepted and shown["result"]["job_id"] is None
+    problem(operator.post(f"{url}/review", json={"state": "accepted", "revision": 6}), 404, "not-found")
+    assert operator.post(f"{url}/review", json={"state": "fine"}).status_code == 422
+
+    (trial,) = operator.post(f"{url}/promote-to-training").json()
+    assert (trial["capture_id"], trial["revision"], trial["subject"]) == (capture_id, 5, "subject01")
+    assert trial["sha256"] == hashlib.sha256(reader.get(f"{url}/labelled.c3d").content).hexdigest()
+    assert [t["id"] for t in operator.post(f"/sessions/{lab['id']}/promote-to-training").json()] == [trial["id"]]
+    assert reader.get(f"/marker-sets/{ms['id']}/trials").json()["items"][0]["revision"] == 5
+
+    # the model page, and /metrics: 7 edits in 200 labelled frames; its one review is not unedited
+    corrections = reader.get(f"/marker-sets/{ms['id']}/models/1").json()["corrections"]
+    assert corrections == {"labelled_frames": FRAMES, "edits": 7, "per_100_frames": 3.5,
+                           "reviewed_captures": 1, "accepted_unedited": 0.0}
+    metrics = httpx.get(f"{api_server.url}/metrics", headers=reader.headers).text
+    assert 'autolabel_model_corrections_per_100_frames{marker_set="1",version="1"} 3.5' in metrics, metrics
+    assert 'autolabel_model_accepted_unedited_ratio{marker_set="1",version="1"} 0.0' in metrics
+    assert "autolabel_labelled_frames_total 200.0" in metrics, "corrections label no frames"
+
+    for statement in ("UPDATE results SET reason = 'x'", "DELETE FROM results"):  # revisions are immutable
+        with pytest.raises(DBAPIError, match="immutable"), db.transaction() as session:
+            session.execute(text(statement))
