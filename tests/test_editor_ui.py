@@ -37,6 +37,8 @@ const step = (what) => console.error(`[browser] ${what}`);
   const shown = {};
   const text = (selector) => page.locator(selector).textContent();
   const value = (selector) => page.locator(selector).inputValue();
+  const spans = (marker, cls) => page.locator(`#timeline .track[data-marker="${marker}"] .${cls}`)
+    .evaluateAll((found) => found.map((s) => [Number(s.dataset.start), Number(s.dataset.stop)]));
   const revision = (n) => page.locator("#revision", { hasText: `Revision ${n} ` }).waitFor();
   const drawn = () => page.evaluate(() => {
     const canvas = document.getElementById("graphs");
@@ -54,6 +56,7 @@ const step = (what) => console.error(`[browser] ${what}`);
     await page.goto(`${env.BASE_URL}/#/captures/${env.CAPTURE_ID}`);
     await revision(2);
     shown.graphsBefore = await drawn();
+    shown.keys = await page.locator(".keys").innerText();
 
     step("2. step through the ranges worth a look");
     shown.startFrame = Number(await value("#frame"));
@@ -110,14 +113,39 @@ const step = (what) => console.error(`[browser] ${what}`);
     shown.chosenAfter = await text("#chosen");
     shown.rangeAfter = [Number(await value("#range-first")), Number(await value("#range-last"))];
 
-    step("6. undo, then restore the fix");
-    await page.locator("#edit-swap").focus();
-    await page.keyboard.press("z");
+    step("6. unlabel ten frames of the marker, then assign the new point back to it");
+    const points = () => page.locator("#unlabelled .track").evaluateAll((rows) => rows.map((r) => r.dataset.marker));
+    const before = await points();
+    await page.locator("#range-last").fill(String(START + 9));
+    await page.locator("#range-last").press("Tab");
+    await page.getByRole("button", { name: "Unlabel" }).click();
     await revision(4);
-    await page.getByRole("button", { name: "Restore revision 3", exact: true }).click();
+    shown.gapsUnlabelled = await spans(A, "gap");
+    const made = (await points()).filter((name) => !before.includes(name));
+    shown.newPoints = made;
+    await page.locator(`#unlabelled .track[data-marker="${made[0]}"] .name`).click();
+    await page.locator("#assign-to").selectOption(A);
+    await page.locator("#edit-assign").focus();
+    await page.keyboard.press("a");
     await revision(5);
+    shown.gapsAssigned = await spans(A, "gap");
+    shown.pointsAssigned = await points();
 
-    step("7. accept");
+    step("7. remove a fill, undo it, restore the fix");
+    await page.locator(`#timeline .track[data-marker="${env.FILL_LABEL}"] .name`).click();
+    await page.locator("#range-first").fill(env.FILL_START);
+    await page.locator("#range-last").fill(String(Number(env.FILL_STOP) - 1));
+    await page.locator("#range-last").press("Tab");
+    await page.keyboard.press("r");
+    await revision(6);
+    shown.fillRemoved = [await spans(env.FILL_LABEL, "gap"), await spans(env.FILL_LABEL, "filled")];
+    await page.keyboard.press("z");
+    await revision(7);
+    shown.fillBack = [await spans(env.FILL_LABEL, "gap"), await spans(env.FILL_LABEL, "filled")];
+    await page.getByRole("button", { name: "Restore revision 3", exact: true }).click();
+    await revision(8);
+
+    step("8. accept");
     await page.getByRole("button", { name: "Accept" }).click();
     await page.locator("#review-state", { hasText: "accepted" }).waitFor();
     shown.review = await text("#review-state");
@@ -197,12 +225,16 @@ def test_the_editor_fixes_a_swap_in_a_browser(database_url, start_api_server, wo
     swapped = _points(admin, capture_id, labels)
     assert np.allclose(swapped[start:stop, i], truth[start:stop, j], atol=0.5), "the swap is made"
     report = admin.get(f"/captures/{capture_id}/report").json()
+    fill_label, (fill_start, fill_stop, _) = next(
+        (name, marker["gaps_filled"][0]) for name, marker in report["markers"].items()
+        if marker["gaps_filled"] and name not in (a, b))
 
     screenshot = tmp_path / "editor.png"
     env = {**os.environ, "NODE_PATH": str(ROOT / "node_modules"), "CHROMIUM": CHROMIUM,
            "PROFILE": str(tmp_path / "chromium-profile"), "BASE_URL": server.url,
            "API_KEY": api_keys["operator"], "CAPTURE_ID": str(capture_id), "SCREENSHOT": str(screenshot),
-           "SWAP_A": a, "SWAP_B": b, "SWAP_START": str(start), "SWAP_STOP": str(stop)}
+           "SWAP_A": a, "SWAP_B": b, "SWAP_START": str(start), "SWAP_STOP": str(stop),
+           "FILL_LABEL": fill_label, "FILL_START": str(fill_start), "FILL_STOP": str(fill_stop)}
     (tmp_path / "editor.cjs").write_text(EDITOR_SCRIPT)
     browser = subprocess.run(["node", str(tmp_path / "editor.cjs")], env=env, capture_output=True,
                              text=True, timeout=240)
@@ -211,6 +243,8 @@ def test_the_editor_fixes_a_swap_in_a_browser(database_url, start_api_server, wo
     shown = json.loads(browser.stdout)
     assert shown["problems"] == [], "no script errors on the page"
 
+    assert "next / previous range worth a look" in shown["keys"] and "[object" not in shown["keys"], \
+        "the shortcuts are listed"
     # Stepping: N twice, then P, land on the review ranges after the first shown frame.
     later = [r for r in report["doubtful_frames"] if r[0] > shown["startFrame"]]
     assert len(later) >= 2, "the capture has ranges worth a look"
@@ -227,16 +261,31 @@ def test_the_editor_fixes_a_swap_in_a_browser(database_url, start_api_server, wo
     assert shown["refusedClass"] == "error"
     assert shown["saved"] == f"Revision 3 saved: {a} and {b} were swapped."
     assert shown["chosenAfter"] == a and shown["rangeAfter"] == [start, stop - 1], "the view keeps its choice"
+    # Unlabel makes a new point, assigning it back leaves no gap and no point; remove-fill and undo.
+    def covers(gaps: list[list[int]]) -> bool:
+        return any(g0 <= start and start + 10 <= g1 for g0, g1 in gaps)
+
+    assert covers(shown["gapsUnlabelled"]) and not covers(shown["gapsAssigned"])
+    assert len(shown["newPoints"]) == 1 and shown["newPoints"][0] not in shown["pointsAssigned"]
+    fill = [fill_start, fill_stop]
+    assert fill in shown["fillRemoved"][0] and fill not in shown["fillRemoved"][1], "remove-fill leaves a gap"
+    assert fill not in shown["fillBack"][0] and fill in shown["fillBack"][1], "undo brings the fill back"
     assert shown["review"] == "Review: accepted by test operator"
-    assert len(shown["history"]) == 5 and "Restore revision 1" in shown["history"][0]
+    assert len(shown["history"]) == 8 and "Restore revision 1" in shown["history"][0]
 
     revisions = admin.get(f"/captures/{capture_id}/revisions").json()
-    assert [r["number"] for r in revisions] == [1, 2, 3, 4, 5], "the refused edit made no revision"
+    assert [r["number"] for r in revisions] == list(range(1, 9)), "the refused edit made no revision"
     fix = revisions[2]
     assert (fix["author"], fix["reason"]) == ("test operator", f"{a} and {b} were swapped")
-    assert fix["edits"] == [{"op": "swap", "labels": [a, b], "start": start, "stop": stop}]
+    assert [r["edits"] for r in revisions[2:6]] == [
+        [{"op": "swap", "labels": [a, b], "start": start, "stop": stop}],
+        [{"op": "unlabel", "label": a, "start": start, "stop": start + 10}],
+        [{"op": "assign", "point": shown["newPoints"][0], "label": a, "start": start, "stop": start + 10}],
+        [{"op": "remove-fill", "label": fill_label, "start": fill_start, "stop": fill_stop}]]
+    assert [(r["parent"], r["edits"]) for r in revisions[6:]] == [(5, []), (3, [])], "undo and restore"
     assert admin.get(f"/captures/{capture_id}").json()["review"]["state"] == "accepted"
-    assert np.array_equal(_points(admin, capture_id, labels, revision=4), swapped, equal_nan=True), "undo"
+    assert np.array_equal(_points(admin, capture_id, labels, revision=5),
+                          _points(admin, capture_id, labels, revision=3), equal_nan=True), "unlabel, assign back"
 
     corrected = _points(admin, capture_id, labels)
     assert np.array_equal(corrected, labelled, equal_nan=True), "the swap is undone, nothing else moved"

@@ -59,7 +59,7 @@ class CapturePage {
         h("section", { "aria-labelledby": "edit-heading" },
           h("h2", { id: "edit-heading" }, "Chosen marker: ", this.chosen), this.graphs, this.tools, this.message)),
       h("details", { class: "keys", open: true }, h("summary", {}, "Keyboard shortcuts"),
-        h("dl", {}, KEYS.map(([keys, what]) => [h("dt", {}, keys), h("dd", {}, what)]))),
+        h("dl", {}, KEYS.flatMap(([keys, what]) => [h("dt", {}, keys), h("dd", {}, what)]))),
       h("h2", {}, "Timeline"), legend(), this.timeline,
       h("h3", {}, "Unlabelled points"), this.unlabelled,
       h("h2", {}, "Revisions"), this.history);
