@@ -78,7 +78,7 @@ class CapturePage {
   /** Fetch the latest revision and show it, keeping the chosen marker, range and frame. */
   async load() {
     const capture = await get(`/captures/${this.id}`);
-    const at = capture.revision == null ? "" : `?revision=${capture.revision}`;
+    const at = `?revision=${capture.revision}`; // the report and positions of the same revision
     const [report, trajectories, revisions] = await Promise.all([get(`/captures/${this.id}/report${at}`),
       get(`/captures/${this.id}/trajectories${at}`), get(`/captures/${this.id}/revisions`)]);
     this.data = { capture, report, trajectories, revisions };

@@ -21,7 +21,7 @@ export const KEYS = [
 const frames = (edit) => (edit.start == null ? "over its whole life" : `frames ${edit.start}–${edit.stop - 1}`);
 
 /** An edit in words. */
-export function describe(edit) {
+function describe(edit) {
   switch (edit.op) {
     case "swap": return `swap ${edit.labels[0]} and ${edit.labels[1]}, ${frames(edit)}`;
     case "assign": return `${edit.point} is ${edit.label}, ${frames(edit)}`;
@@ -116,7 +116,7 @@ export function editTools(page) {
 }
 
 /** Make a new revision equal to revision `number`. */
-export const restore = (page, number) => send(page, `/revisions/${number}/restore`, {},
+const restore = (page, number) => send(page, `/revisions/${number}/restore`, {},
   (revision) => `Revision ${revision.number} restores revision ${number}.`);
 
 /** The revisions, newest last, each with a button that restores it; and undo. */
