@@ -10,7 +10,7 @@ export const KEYS = [
   ["Space", "play or pause"],
   ["I / O", "the chosen frames start / end at this frame"],
   ["S", "swap the chosen marker with the marker under “Swap with”"],
-  ["A", "assign the chosen marker or point to the label under “Assign to”"],
+  ["A", "assign the chosen marker or point to the label under “Assign to” (no frames chosen: over its whole life)"],
   ["U", "unlabel the chosen marker (it becomes an unlabelled point)"],
   ["R", "remove the chosen marker's fill"],
   ["F", "fill the chosen marker's gaps"],
