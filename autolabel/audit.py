@@ -1,0 +1,269 @@
+"""Audit of labelled trials: two labels swapped for a whole trial or over part of one.
+
+Manual labels carry mistakes, and a model trained on them learns them. Every trial is checked
+against the others: the rigid pairs are learned from all the trials (`geometry.learn`: medians
+over trials, so one trial's mistake cannot hide a pair), and each trial's distances between rigid
+partners are compared with what the other trials say (leave one trial out): the median distances
+in the subject's other trials, or, for a subject with no other trial, the other subjects'
+distances scaled to this one. Two labels are reported as swapped over the frames in which their
+distances to their partners break those and fit them again when the two are exchanged: a
+whole-trial swap shows as the trial's distances matching the other label's in the subject's
+other trials, a swap over part of a trial as distance breaks that exchanging the two mends.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import TypedDict
+
+import numpy as np
+
+from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn
+from autolabel.intervals import runs
+from autolabel.trial import Trial
+
+SUSPECT = 2.0  # mean squared z-score of a label's distances to its partners that makes it a suspect
+GAIN = 1.5  # ... of the checks of two labels, over frames, that exchanging them must lower by more than this,
+CONTRAST = 2.5  # ... to at most 1 / CONTRAST of the misfit as labelled,
+GOOD = 1.5  # ... and to at most this or FLOOR times what their checks cost in the rest of the trial
+FLOOR = 1.5
+MARGIN = 1.0  # a frame is against the exchange when it raises the misfit by more than this
+MIN_FRAMES = 5  # the fewest frames a reported swap covers
+MIN_CHECKS = 3  # distances a frame is judged on, at least
+SCREENED = 100  # frames, at most, on which the candidates for a suspect's other label are screened
+CANDIDATES = 4  # labels tried as the other of a pair, those that fit the breaking label's place best
+PASSES = 3  # audits of every trial at most, each against the others as corrected by the one before
+SAME_SUBJECT = 3.0  # mm added to the within-trial spread when the subject's other trials are the reference
+
+
+class Finding(TypedDict):
+    """Two labels that look swapped in a trial over frames `start` to `stop` (0-based,
+    exclusive), with the evidence in words and numbers."""
+
+    trial: str
+    labels: list[str]
+    start: int
+    stop: int
+    evidence: str
+
+
+@dataclass(frozen=True)
+class Swap:
+    """Labels a and b (indices) exchanged over frames start to stop; the mean misfit of their
+    checks as labelled and exchanged, the number of checks, the total gain and the largest
+    break of a distance (mm)."""
+
+    a: int
+    b: int
+    start: int
+    stop: int
+    labelled: float
+    exchanged: float
+    checks: int
+    gain: float
+    broken: float
+
+
+def audit(trials: list[Trial]) -> list[Finding]:
+    """Suspected swaps in `trials` (labelled; `subject` set where known, else each trial is its
+    own subject), trial by trial in the order given."""
+    markers = list(dict.fromkeys(label for trial in trials for label in trial.labels))
+    points = [_positions(trial, markers) for trial in trials]
+    if len(trials) < 2:
+        return []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # pairs of markers that some trials lack
+        geometry = learn(points)
+    subjects = [trial.subject or f"trial {i}" for i, trial in enumerate(trials)]
+    found: list[list[Swap]] = [[] for _ in trials]
+    for _ in range(PASSES):
+        # the references come from the other trials as corrected by the findings so far
+        corrected = [_exchange(p, swaps) for p, swaps in zip(points, found)]
+        medians = [_median_distances(p, geometry.partners) for p in corrected]
+        before, found = found, []
+        for i in range(len(trials)):
+            same = [j for j in range(len(trials)) if j != i and subjects[j] == subjects[i]]
+            geometric = _scaled(geometry, medians, i)
+            reference = _same_subject(geometry, medians, same) if same else geometric
+            found.append(_swaps(points[i], reference, geometric if same else None))
+        if _pairs(found) == _pairs(before):
+            break
+    return [Finding(trial=trial.name, labels=[markers[swap.a], markers[swap.b]], start=swap.start,
+                    stop=swap.stop, evidence=_evidence(markers, swap, subjects[i], subjects.count(subjects[i]) > 1))
+            for i, trial in enumerate(trials) for swap in found[i]]
+
+
+def _pairs(found: list[list[Swap]]) -> list[list[tuple[int, int, int, int]]]:
+    return [[(s.a, s.b, s.start, s.stop) for s in swaps] for swaps in found]
+
+
+def _exchange(points: np.ndarray, swaps: list[Swap]) -> np.ndarray:
+    """The positions with each swap undone."""
+    points = points.copy()
+    for s in swaps:
+        points[s.start : s.stop, [s.a, s.b]] = points[s.start : s.stop, [s.b, s.a]]
+    return points
+
+
+def _positions(trial: Trial, markers: list[str]) -> np.ndarray:
+    """The trial's positions `[F, len(markers), 3]`, NaN for markers it lacks."""
+    index = {label: i for i, label in enumerate(trial.labels)}
+    out = np.full((trial.n_frames, len(markers), 3), np.nan)
+    for j, marker in enumerate(markers):
+        if marker in index:
+            out[:, j] = trial.points[:, index[marker]]
+    return out
+
+
+def _distances(points: np.ndarray, partners: np.ndarray) -> np.ndarray:
+    """Each marker's distance to each of its partners `[F, M, K]` (NaN: none or missing)."""
+    d = np.linalg.norm(points[:, :, None] - points[:, np.maximum(partners, 0)], axis=-1)
+    d[:, partners < 0] = np.nan
+    return d
+
+
+def _median_distances(points: np.ndarray, partners: np.ndarray) -> np.ndarray:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # markers the trial lacks
+        return np.nanmedian(_distances(points[:: max(1, len(points) // SAMPLE)], partners), axis=0)
+
+
+def _same_subject(geometry: Geometry, medians: list[np.ndarray], same: list[int]) -> Reference:
+    """What a trial's partner distances should be by the subject's other trials `same`: their medians."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # pairs no other trial has
+        distance = np.nanmedian([medians[j] for j in same], axis=0)
+    return Reference(geometry.partners, distance, geometry.within + SAME_SUBJECT)
+
+
+def _scaled(geometry: Geometry, medians: list[np.ndarray], i: int) -> Reference:
+    """What trial i's partner distances should be by all the other trials: their medians, scaled
+    to trial i (its median ratio to them), with the tolerance for another subject."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        others = np.nanmedian([m for j, m in enumerate(medians) if j != i], axis=0)
+        scale = float(np.nanmedian(medians[i] / others))
+    scale = scale if np.isfinite(scale) else 1.0
+    return Reference(geometry.partners, scale * others, geometry.prior(scale).tolerance)
+
+
+def _misfits(points: np.ndarray, reference: Reference, rows: np.ndarray) -> np.ndarray:
+    """Clipped squared z-scores `[F, len(rows), K]` of the rows' distances to their partners."""
+    partners = reference.partners[rows]
+    d = np.linalg.norm(points[:, rows, None] - points[:, np.maximum(partners, 0)], axis=-1)
+    z = (d - reference.distance[rows]) / reference.tolerance[rows]
+    z[:, partners < 0] = np.nan
+    return np.minimum(z**2, CLIP)
+
+
+def _swaps(points: np.ndarray, reference: Reference, check: Reference | None) -> list[Swap]:
+    """Every swap found against `reference`, in order of start; each found, the clearest first,
+    is undone before the next is looked for. With `check`, a second reference, a swap is kept
+    only where exchanging the two does not fit that one worse."""
+    found: list[Swap] = []
+    for _ in range(points.shape[1]):
+        now = _exchange(points, found)
+        swaps = [s for a, b in _candidate_pairs(now, reference) for s in _swapped_runs(now, reference, a, b)]
+        swaps = [s for s in swaps if check is None or _confirmed(now[s.start : s.stop], check, s.a, s.b)]
+        if not swaps:
+            break
+        found.append(max(swaps, key=lambda s: s.gain))
+    return sorted(found, key=lambda s: (s.start, s.a, s.b))
+
+
+def _candidate_pairs(points: np.ndarray, reference: Reference) -> set[tuple[int, int]]:
+    """Pairs (a, b), a < b: one is a suspect (misfit above SUSPECT) in MIN_FRAMES frames or more,
+    and the other is among the CANDIDATES labels whose points fit its partners best in those
+    frames, better than its own."""
+    rows = np.arange(points.shape[1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        own = np.nanmean(_misfits(points, reference, rows), axis=2)  # [F, M]
+    pairs = set()
+    for a in np.flatnonzero((own > SUSPECT).sum(axis=0) >= MIN_FRAMES):
+        keep = (reference.partners[a] >= 0) & ~np.isnan(reference.tolerance[a])
+        suspect = own[:, a] > SUSPECT
+        frames = np.flatnonzero(suspect)
+        sample = points[frames[:: max(1, len(frames) // SCREENED)]]  # [T, M, 3]: each point tried as label a
+        partners = reference.partners[a, keep]
+        d = np.linalg.norm(sample[:, :, None] - sample[:, None, partners], axis=-1)  # [T, M, K]
+        mine = partners[None] == np.arange(len(own.T))[:, None]  # point b tried as a: its partner b is at a's point
+        d[:, mine] = np.linalg.norm(sample[:, partners] - sample[:, [a]], axis=-1)[:, np.nonzero(mine)[1]]
+        z = np.minimum(((d - reference.distance[a, keep]) / reference.tolerance[a, keep]) ** 2, CLIP)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            fit = np.nan_to_num(np.nanmean(z, axis=(0, 2)), nan=np.inf)
+        fit[a] = np.inf
+        for b in np.argsort(fit, kind="stable")[:CANDIDATES]:
+            if fit[b] < own[suspect, a].mean():
+                pairs.add((int(min(a, b)), int(max(a, b))))
+    return pairs
+
+
+def _pair_misfits(points: np.ndarray, reference: Reference, a: int, b: int) -> tuple[np.ndarray, ...]:
+    """Per frame, the number of checks that involve label a or b (their distances to their
+    partners, and their partners' to them) and the sums of their misfits as labelled and with
+    the two exchanged; frames missing either are not judged."""
+    partners = reference.partners
+    rows = np.flatnonzero(np.isin(np.arange(len(partners)), (a, b)) | np.isin(partners, (a, b)).any(axis=1))
+    involved = np.isin(rows, (a, b))[:, None] | np.isin(partners[rows], (a, b))  # [R, K]
+    exchanged = points.copy()
+    exchanged[:, [a, b]] = points[:, [b, a]]
+    as_labelled, swapped = _misfits(points, reference, rows), _misfits(exchanged, reference, rows)
+    valid = involved[None] & ~np.isnan(as_labelled) & ~np.isnan(swapped)
+    valid &= ~np.isnan(points[:, [a, b], 0]).any(axis=1)[:, None, None]
+    total = lambda m: np.where(valid, m, 0).sum(axis=(1, 2))  # noqa: E731
+    return valid.sum(axis=(1, 2)), total(as_labelled), total(swapped)
+
+
+def _swapped_runs(points: np.ndarray, reference: Reference, a: int, b: int) -> list[Swap]:
+    """The runs of frames in which exchanging labels a and b mends the checks that involve them:
+    exchanged they fit the reference far better (by GAIN, and CONTRAST times) and well (at most
+    GOOD, or FLOOR times what the two labels' checks cost in the rest of the trial). A run is a
+    stretch without a frame that the exchange makes clearly worse (by MARGIN), trimmed to the
+    frames it makes better: where the two pass close by, exchanging them changes little."""
+    count, lab, swp = _pair_misfits(points, reference, a, b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gain = np.where(count >= MIN_CHECKS, (lab - swp) / count, 0.0)
+    out = []
+    for start, stop in zip(*runs(gain >= -MARGIN)):
+        better = np.flatnonzero(gain[start:stop] > 0)
+        if not len(better):
+            continue
+        start, stop = start + better[0], start + better[-1] + 1
+        n = count[start:stop].sum()
+        labelled, fixed = lab[start:stop].sum() / n, swp[start:stop].sum() / n
+        rest = np.r_[0:start, stop:len(count)]
+        floor = lab[rest].sum() / count[rest].sum() if count[rest].sum() >= MIN_FRAMES * MIN_CHECKS else 0.0
+        if (stop - start >= MIN_FRAMES and labelled - fixed > GAIN and fixed <= labelled / CONTRAST
+                and fixed <= max(GOOD, FLOOR * floor)):
+            out.append(Swap(a, b, int(start), int(stop), float(labelled), float(fixed), int(n),
+                            float(lab[start:stop].sum() - swp[start:stop].sum()),
+                            _broken(points[start:stop], reference, a, b)))
+    return out
+
+
+def _confirmed(points: np.ndarray, check: Reference, a: int, b: int) -> bool:
+    """Whether exchanging a and b fits `check` no worse than as labelled over these frames."""
+    count, lab, swp = _pair_misfits(points, check, a, b)
+    return swp.sum() <= lab.sum()
+
+
+def _broken(points: np.ndarray, reference: Reference, a: int, b: int) -> float:
+    """The largest break (mm, median over the frames) of a's or b's distances to their partners."""
+    rows = np.array([a, b])
+    partners = reference.partners[rows]
+    d = np.linalg.norm(points[:, rows, None] - points[:, np.maximum(partners, 0)], axis=-1)
+    d[:, partners < 0] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        off = np.abs(np.nanmedian(d, axis=0) - reference.distance[rows])
+    off[np.isnan(reference.tolerance[rows])] = np.nan
+    return float(np.nanmax(off)) if np.isfinite(off).any() else 0.0
+
+
+def _evidence(markers: list[str], swap: Swap, subject: str, same: bool) -> str:
+    source = f"subject {subject}'s other trials" if same else "the other trials, scaled to this subject"
+    return (f"{markers[swap.a]} and {markers[swap.b]} fit {source} only exchanged: as labelled their distances "
+            f"to their rigid partners are off by up to {swap.broken:.0f} mm; misfit {swap.labelled:.1f} as "
+            f"labelled, {swap.exchanged:.1f} exchanged (mean squared z of {swap.checks} distances)")
