@@ -91,6 +91,12 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                                "empty to skip")
     evaluate.set_defaults(handler=_evaluate)
 
+    audit = commands.add_parser("audit", help="check labelled trials against each other for swapped labels")
+    audit.add_argument("trials", nargs="+", metavar="TRIAL", help="labelled C3D or TRC files, two or more (a trial's "
+                       "subject: its SUBJECTS:NAMES, else the folder it lies in)")
+    audit.add_argument("--json", action="store_true", help="print the findings as JSON")
+    audit.set_defaults(handler=_audit)
+
 
 def run(args: argparse.Namespace) -> int:
     """Run a parsed command; errors are one clear line and a non-zero exit code."""
@@ -210,6 +216,42 @@ def _evaluate(args: argparse.Namespace) -> int:
         for row in score_gap_fill(tests, lengths, seed=args.capture_seed):
             print(f"{row['length']:>6.2f}  {row['method']:<10}  {row['gaps']:>5}  {row['rmse']:>8.1f}  {row['p95']:>7.1f}")
     return 0
+
+
+def _audit(args: argparse.Namespace) -> int:
+    import dataclasses
+    import time
+
+    from autolabel.audit import audit
+    from autolabel.evaluation import subject_of
+    from autolabel.io import read_trial
+
+    if len(args.trials) < 2:
+        raise _usage("audit checks trials against each other: give it two trials or more")
+    trials = [dataclasses.replace(trial, name=path, subject=subject_of(trial, path))
+              for path in args.trials for trial in [read_trial(path)]]
+    began = time.perf_counter()
+    findings = audit(trials)
+    if args.json:
+        print(json.dumps(findings, indent=1))
+        return 0
+    width = max(len(path) for path in args.trials)
+    print(f"{'trial':<{width}}  {'labels':<24}  {'frames':>11}  evidence")
+    for path in args.trials:
+        rows = [f for f in findings if f["trial"] == path]
+        for f in rows:
+            print(f"{path:<{width}}  {' / '.join(f['labels']):<24}  {f['start']:>5}-{f['stop']:<5}  {f['evidence']}")
+        if not rows:
+            print(f"{path:<{width}}  none")
+    print(f"{len(findings)} suspected swaps in {len({f['trial'] for f in findings})} of {len(trials)} trials "
+          f"(frames 0-based, the stop exclusive); audited in {time.perf_counter() - began:.1f} s")
+    return 0
+
+
+def _usage(message: str) -> SystemExit:
+    """A usage error: one line and exit code 2."""
+    print(f"autolabel: error: {message}", file=sys.stderr)
+    return SystemExit(2)
 
 
 def format_table(results: list[dict]) -> str:
