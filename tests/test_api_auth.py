@@ -29,6 +29,12 @@ ENDPOINTS = {
     ("GET", "/captures/{capture_id}/report"): "reader",
     ("GET", "/captures/{capture_id}/marker-count.png"): "reader",
     ("GET", "/captures/{capture_id}/trajectories"): "reader",
+    ("POST", "/captures/{capture_id}/corrections"): "operator",
+    ("GET", "/captures/{capture_id}/revisions"): "reader",
+    ("POST", "/captures/{capture_id}/revisions/{number}/restore"): "operator",
+    ("POST", "/captures/{capture_id}/review"): "operator",
+    ("POST", "/captures/{capture_id}/promote-to-training"): "operator",
+    ("POST", "/sessions/{session_id}/promote-to-training"): "operator",
     ("GET", "/jobs"): "reader",
     ("GET", "/jobs/{job_id}"): "reader",
     ("POST", "/jobs/{job_id}/cancel"): "operator",
@@ -57,7 +63,7 @@ def test_each_role_on_each_endpoint(api):
     for (method, path), needed in ENDPOINTS.items():
         url = path.format(marker_set_id=MISSING, session_id=MISSING, capture_id=MISSING,
                           job_id=MISSING, key_id=MISSING, version=MISSING, alias="production",
-                          schedule_id=MISSING)
+                          schedule_id=MISSING, number=MISSING)
         for role, client in clients.items():
             status = client.request(method, url).status_code
             if role is None:
