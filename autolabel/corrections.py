@@ -159,7 +159,9 @@ class _Labelled:
         """Make the measured samples of label `m` at `frames` a new unlabelled point; drop its
         filled samples there."""
         self.clear(frames & (self.method[:, m] > 0), m)
-        self.exchange(frames & self.present()[:, m], m, self._new_point())
+        measured = frames & self.present()[:, m]
+        if measured.any():
+            self.exchange(measured, m, self._new_point())
 
     def clear(self, frames: np.ndarray, m: int) -> None:
         self.points[frames, m] = np.nan

@@ -95,7 +95,8 @@ router = APIRouter()
 
 @router.get("/metrics", include_in_schema=False)  # Prometheus text, not part of the JSON API
 def get_metrics(key: Reader, session: DbSession) -> Response:
-    """Prometheus metrics (reader): queue depth, job durations, failures, labelled frames."""
+    """Prometheus metrics (reader): queue depth, job durations, failures, labelled frames, and
+    per model version the corrections per 100 labelled frames and the share accepted unedited."""
     registry = CollectorRegistry()
     registry.register(DatabaseCollector(session))
     return Response(generate_latest(registry), media_type=CONTENT_TYPE_LATEST)
