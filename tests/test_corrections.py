@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import numpy as np
@@ -61,7 +62,9 @@ def labelled(data) -> Labelled:
     report = {"file": "capture.c3d", "frames": FRAMES, "first_frame": 1, "rate": truth.rate,
               "vertical_axis": "y", "heading_degrees": 0.0, "point_counts": [], "sections": [],
               "markers": {m: {"labelled": 0.0, "gaps_filled": [], "gaps_left": []} for m in markers},
-              "fragments": [], "unlabelled_fragments": 0, "doubtful_frames": [[20, 40]]}
+              "fragments": [], "unlabelled_fragments": 0, "doubtful_frames": [[20, 40]],
+              "calibration": {"source": "own frames", "file": None, "pairs": None},
+              "found": {"vertical": "y", "heading": "the mean shape", "sections": "one", "seeds": "frame 0"}}
     report["markers"][label]["gaps_filled"] = [(start, stop, "spline")]
     trial, report = correct(trial, report, markers, [])  # its report, rebuilt from the samples
     return Labelled(truth, trial, json.loads(json.dumps(report)), markers)
@@ -303,6 +306,13 @@ def test_corrections_revisions_restore_and_review(db, api, api_server, labelled)
     assert 'autolabel_model_corrections_per_100_frames{marker_set="1",version="1"} 3.5' in metrics, metrics
     assert 'autolabel_model_accepted_unedited_ratio{marker_set="1",version="1"} 0.0' in metrics
     assert "autolabel_labelled_frames_total 200.0" in metrics, "corrections label no frames"
+
+    # corrections sent at once are made one after the other, each on the one before
+    bodies = [{"edits": [{"op": "unlabel", "label": label, "start": 0, "stop": 5}]} for label in ("C7", "CLAV")]
+    with ThreadPoolExecutor(2) as pool:
+        made = list(pool.map(lambda body: operator.post(f"{url}/corrections", json=body), bodies))
+    assert sorted((r.status_code, r.json()["number"], r.json()["parent"]) for r in made) == [(201, 6, 5), (201, 7, 6)]
+    assert reader.get(f"{url}/trajectories").json()["labels"] == labelled.markers + ["*0", "*1"]
 
     for statement in ("UPDATE results SET reason = 'x'", "DELETE FROM results"):  # revisions are immutable
         with pytest.raises(DBAPIError, match="immutable"), db.transaction() as session:
