@@ -176,7 +176,7 @@ def get_trajectories(key: Reader, capture: CaptureDep, session: DbSession, limit
         points = np.round(trial.points, 1)
         positions = [[None if np.isnan(p[0]) else p.tolist() for p in frame] for frame in points]
         filled = {label: [[start, stop] for start, stop, _ in marker["gaps_filled"]]
-                  for label, marker in result.report["markers"].items()}
+                  for label, marker in result.report.get("markers", {}).items()}
         body = json.dumps({"labels": trial.labels, "rate": trial.rate, "frames": trial.n_frames,
                            "positions": positions, "filled": filled, "revision": result.number},
                           separators=(",", ":")).encode()
