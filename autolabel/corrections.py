@@ -229,9 +229,11 @@ class _Checks:
         return self.state.markers.index(label)
 
     def point(self, name: str) -> int:
-        """The column of a label or of an unlabelled point of the capture."""
-        if name not in self.state.names or not self.state.present()[:, self.state.names.index(name)].any():
+        """The column of a label or of an unlabelled point of the capture that has samples."""
+        if name not in self.state.names:
             raise self.fail(f"point {name!r} does not exist in this revision")
+        if not self.state.present()[:, self.state.names.index(name)].any():
+            raise self.fail(f"point {name!r} has no samples")
         return self.state.names.index(name)
 
     def frames(self, start: int, stop: int) -> np.ndarray:

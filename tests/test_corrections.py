@@ -158,6 +158,7 @@ def test_edits_apply_in_order_and_round_trip_through_c3d(labelled):
     (Unlabel(label="RASI", start=100, stop=110), r"'RASI' has no samples in frames \[100, 110\)"),
     (Assign(point="*7", label="LASI"), "point '\\*7' does not exist"),
     (Assign(point="*0", label="LASI", start=3), "give both start and stop, or neither"),
+    (Assign(point="LTOE", label="LCAL"), "point 'LTOE' has no samples"),
     (Assign(point="*0", label="LASI", start=0, stop=100), r"point '\*0' has no samples in frames \[0, 100\)"),
     (RemoveFill(label="RASI", start=0, stop=200), "'RASI' has no filled samples"),
     (Fill(label="RASI", start=0, stop=100, method="spline"), r"'RASI' has no gap in frames \[0, 100\)"),
@@ -167,7 +168,7 @@ def test_edits_apply_in_order_and_round_trip_through_c3d(labelled):
 def test_an_edit_that_cannot_apply_names_itself_and_applies_nothing(labelled, edit, message):
     before = labelled.trial.points.copy()
     with pytest.raises(EditError, match=rf"^edit 1 \({edit.op}\): {message}") as raised:
-        correct(labelled.trial, labelled.report, labelled.markers, [Swap(labels=("LCAL", "LTOE"), start=0, stop=5), edit])
+        correct(labelled.trial, labelled.report, labelled.markers, [Unlabel(label="LTOE", start=0, stop=FRAMES), edit])
     assert raised.value.index == 1 and raised.value.op == edit.op
     assert np.array_equal(labelled.trial.points, before, equal_nan=True)
 
