@@ -19,6 +19,7 @@ from typing import Any
 from sqlalchemy import select
 
 from autolabel import LabelOptions, Labeller, read_trial, trial_bytes
+from autolabel.audit import Finding, audit
 from autolabel.trial import Limits
 from autolabel.evaluation import by_subject, leave_one_subject_out
 from service.blobs import service as blobs
@@ -67,24 +68,68 @@ def handles(kind: str) -> Callable[[Handler], Handler]:
     return register
 
 
-@handles("train")
-def train(context: JobContext) -> Save:
-    """Train a new model version: payload `marker_set_id`, `trial_ids`, `params` (Labeller's)."""
-    payload = context.payload
+def _training_trials(context: JobContext, trial_ids: list[int] | None) -> tuple[MarkerSet, list[TrainingTrial], list]:
+    """The payload's marker set, and these of its trials (None: all) as rows and as read."""
     with context.db.transaction() as session:
-        marker_set = session.get(MarkerSet, payload["marker_set_id"])
+        marker_set = session.get(MarkerSet, context.payload["marker_set_id"])
         if marker_set is None:
-            raise JobError(f"marker set {payload['marker_set_id']} does not exist")
-        rows = session.scalars(select(TrainingTrial).where(
-            TrainingTrial.id.in_(payload["trial_ids"]),
-            TrainingTrial.marker_set_id == marker_set.id,
-        ).order_by(TrainingTrial.id)).all()
-        missing = sorted(set(payload["trial_ids"]) - {row.id for row in rows})
+            raise JobError(f"marker set {context.payload['marker_set_id']} does not exist")
+        query = select(TrainingTrial).where(TrainingTrial.marker_set_id == marker_set.id)
+        if trial_ids is not None:
+            query = query.where(TrainingTrial.id.in_(trial_ids))
+        rows = session.scalars(query.order_by(TrainingTrial.id)).all()
+        missing = sorted(set(trial_ids or ()) - {row.id for row in rows})
         if missing:
             raise JobError(f"marker set {marker_set.id} has no trials {missing}")
         files = [(row, blobs.read(session, row.blob_sha256)) for row in rows]
     trials = [replace(read_trial(row.file_name, data, markers=marker_set.labels, limits=context.limits),
                       subject=row.subject) for row, data in files]
+    return marker_set, list(rows), trials
+
+
+def _audit(rows: list[TrainingTrial], trials: list) -> list[tuple[int, Finding]]:
+    """`autolabel.audit` of the trials: (trial id, finding) of each suspected swap."""
+    named = [replace(trial, name=str(row.id)) for row, trial in zip(rows, trials)]
+    return [(int(f["trial"]), f) for f in audit(named)]
+
+
+@handles("audit")
+def audit_trials(context: JobContext) -> Save:
+    """Audit all the trials of payload `marker_set_id` for swapped labels; the findings not
+    stored before are stored."""
+    _, rows, trials = _training_trials(context, None)
+    context.progress(0.1, f"auditing {len(trials)} trials")
+    found = _audit(rows, trials)
+
+    def save(session) -> dict[str, Any]:
+        registry.record_findings(session, found, context.lease.job_id)
+        return {"trials": len(rows), "findings": len(found)}
+
+    return save
+
+
+@handles("train")
+def train(context: JobContext) -> Save:
+    """Train a new model version: payload `marker_set_id`, `trial_ids`, `params` (Labeller's),
+    `force`. The trials are audited first: training on unresolved findings needs `force`, and
+    the manifest lists each trial's findings."""
+    payload = context.payload
+    marker_set, rows, trials = _training_trials(context, payload["trial_ids"])
+    context.progress(0.0, f"auditing {len(trials)} trials")
+    found = _audit(rows, trials)
+    with context.db.transaction() as session:  # kept even if training is refused: the next request sees them
+        registry.record_findings(session, found, context.lease.job_id)
+    with context.db.transaction() as session:
+        if not payload.get("force"):
+            try:
+                registry.require_resolved(session, payload["trial_ids"])
+            except registry.RegistryError as error:
+                raise JobError(str(error)) from None
+        findings = {}
+        for finding in registry.trial_findings(session, payload["trial_ids"]):
+            out = registry.finding_out(finding)
+            findings.setdefault(finding.trial_id, []).append(out.model_dump(
+                mode="json", include={"id", "labels", "start", "stop", "evidence", "state"}))
     vertical = AXES.index(marker_set.vertical_axis) if marker_set.vertical_axis else None
     params = {"markers": marker_set.labels, "vertical": vertical, **payload.get("params", {})}
     subjects = sorted({trial.subject for trial in trials})
@@ -98,8 +143,8 @@ def train(context: JobContext) -> Save:
     artifact = io.BytesIO()
     model.save(artifact)
     dataset = [{"trial_id": row.id, "sha256": row.blob_sha256, "subject": row.subject,
-                "file_name": row.file_name, "capture_id": row.capture_id, "revision": row.revision}
-               for row, _ in files]
+                "file_name": row.file_name, "capture_id": row.capture_id, "revision": row.revision,
+                "findings": findings.get(row.id, [])} for row in rows]
 
     def save(session) -> dict[str, Any]:
         version = registry.create_version(

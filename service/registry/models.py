@@ -1,4 +1,4 @@
-"""Model version, alias and alias-history tables."""
+"""Model version, alias, alias-history and training-audit finding tables."""
 from __future__ import annotations
 
 from datetime import datetime
@@ -8,6 +8,7 @@ from sqlalchemy import ForeignKey, String, Text, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from service.db import Base, utcnow
+from service.trials.models import TrainingTrial
 
 
 class ModelVersion(Base):
@@ -60,3 +61,32 @@ class AliasEvent(Base):
     from_model_version: Mapped[ModelVersion | None] = relationship(foreign_keys=[from_version_id],
                                                                    viewonly=True)
     to_model_version: Mapped[ModelVersion] = relationship(foreign_keys=[to_version_id], viewonly=True)
+
+
+class TrialFinding(Base):
+    """A suspected swap of two labels in a training trial, found by an audit (`autolabel.audit`).
+
+    It is unresolved until dismissed (who, when, why); training on its trial needs `force` while
+    it is. A corrected file uploaded again is a new trial, and the old one can be left out."""
+
+    __tablename__ = "trial_findings"
+    __table_args__ = (UniqueConstraint("trial_id", "label_a", "label_b", "start", "stop"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trials.id"), index=True)
+    label_a: Mapped[str] = mapped_column(String(200))
+    label_b: Mapped[str] = mapped_column(String(200))
+    start: Mapped[int]
+    """First frame (0-based) of the swap."""
+    stop: Mapped[int]
+    """The frame after its last."""
+    evidence: Mapped[str] = mapped_column(Text)
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
+    """The audit or training job that found it."""
+    dismissed_by: Mapped[str | None] = mapped_column(String(200))
+    dismissed_at: Mapped[datetime | None]
+    reason: Mapped[str] = mapped_column(Text, default="")
+    """Why it was dismissed."""
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    trial: Mapped[TrainingTrial] = relationship(viewonly=True)

@@ -1,13 +1,13 @@
 """`/marker-sets/{id}/models`: train new versions and list them; aliases and their history."""
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query
 from fastapi import Path as FastApiPath
 from sqlalchemy import select
 
-from service.deps import (Admin, DbSession, Limit, MarkerSetDep, ModelVersionDep, Offset, Operator,
+from service.deps import (Admin, DbSession, Id, Limit, MarkerSetDep, ModelVersionDep, Offset, Operator,
                           Reader)
 from service.errors import problems
 from service.jobs.models import Job
@@ -15,8 +15,8 @@ from service.jobs.schemas import JobOut
 from service.pagination import paginate
 from service.registry import service as registry
 from service.registry.models import ModelVersion
-from service.registry.schemas import (AliasEventOut, AliasMove, AliasOut, ModelVersionOut, Rollback,
-                                      TrainRequest)
+from service.registry.schemas import (AliasEventOut, AliasMove, AliasOut, Dismissal, FindingOut,
+                                      ModelVersionOut, Rollback, TrainRequest)
 from service.revisions.service import CorrectionFigures, correction_figures
 from service.schemas import Page
 
@@ -24,12 +24,13 @@ router = APIRouter(prefix="/marker-sets/{marker_set_id}/models", tags=["models"]
                    responses=problems(401, 403, 404, 422))
 
 
-@router.post("", status_code=202, response_model=JobOut)
+@router.post("", status_code=202, response_model=JobOut, responses=problems(409))
 def train_model(key: Operator, marker_set: MarkerSetDep, body: TrainRequest,
                 session: DbSession) -> Job:
-    """Start training a new version; answers with the training job."""
+    """Start training a new version; answers with the training job. Trials with unresolved
+    audit findings (409) need `force`; the job audits the trials again before it trains."""
     return registry.request_training(session, marker_set, body.trial_ids,
-                                     body.params.model_dump(exclude_none=True), body.cross_validate)
+                                     body.params.model_dump(exclude_none=True), body.cross_validate, body.force)
 
 
 @router.get("", response_model=Page[ModelVersionOut])
@@ -103,3 +104,29 @@ def alias_history(key: Reader, marker_set: MarkerSetDep, session: DbSession,
     """Every move of the marker set's aliases, newest first (append-only)."""
     return paginate(session, registry.alias_events(marker_set.id, alias), AliasEventOut, limit,
                     offset, convert=registry.event_out)
+
+
+@aliases.post("/audit", status_code=202, response_model=JobOut, tags=["training audit"])
+def audit_trials(key: Operator, marker_set: MarkerSetDep, session: DbSession) -> Job:
+    """Audit all the marker set's training trials for swapped labels, each against the others
+    (`autolabel audit`); answers with the audit job. Training audits its trials too."""
+    return registry.request_audit(session, marker_set)
+
+
+@aliases.get("/findings", response_model=Page[FindingOut], tags=["training audit"])
+def list_findings(key: Reader, marker_set: MarkerSetDep, session: DbSession,
+                  state: Annotated[Literal["unresolved", "dismissed"] | None, Query()] = None,
+                  limit: Limit = 50, offset: Offset = 0):
+    """The audits' findings on the marker set's trials, by trial and frame."""
+    return paginate(session, registry.findings(marker_set.id, state), FindingOut, limit, offset,
+                    convert=registry.finding_out)
+
+
+@aliases.post("/findings/{finding_id}/dismiss", response_model=FindingOut, tags=["training audit"],
+              responses=problems(409))
+def dismiss_finding(key: Operator, marker_set: MarkerSetDep, finding_id: Id, body: Dismissal,
+                    session: DbSession) -> FindingOut:
+    """Resolve a finding: the labels are right after all; training on its trial no longer
+    needs `force`. (Or upload the corrected file and leave the old trial out.)"""
+    finding = registry.get_finding(session, marker_set.id, finding_id)
+    return registry.finding_out(registry.dismiss(session, finding, actor=key.name, reason=body.reason))

@@ -4,7 +4,7 @@ from __future__ import annotations
 import dataclasses
 import typing
 from datetime import datetime
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
@@ -45,6 +45,8 @@ class TrainRequest(BaseModel):
     params: TrainParams = Field(default_factory=TrainParams)
     cross_validate: bool = Field(True, description="leave one subject out for the metrics: "
                                  "one more training per subject")
+    force: bool = Field(False, description="train even on trials with unresolved audit findings "
+                        "(suspected label swaps)")
 
     model_config = {"json_schema_extra": {"examples": [{"trial_ids": [1, 2, 3],
                                                         "params": {"epochs": 60, "seed": 0}}]}}
@@ -100,3 +102,31 @@ class AliasEventOut(Out):
     actor: str
     reason: str
     created_at: datetime
+
+
+class FindingOut(Out):
+    """A suspected swap of two labels in a training trial, over frames `start` to `stop`
+    (0-based, `stop` exclusive); `unresolved` until dismissed."""
+
+    id: int
+    trial_id: int
+    file_name: str
+    subject: str
+    labels: list[str]
+    start: int
+    stop: int
+    evidence: str
+    job_id: int | None = Field(description="the audit or training job that found it")
+    state: Literal["unresolved", "dismissed"]
+    dismissed_by: str | None
+    dismissed_at: datetime | None
+    reason: str = Field(description="why it was dismissed")
+    created_at: datetime
+
+
+class Dismissal(BaseModel):
+    """Dismiss a finding: the labels are right after all (or the swap does not matter)."""
+
+    reason: Annotated[Text, Field(min_length=1)]
+
+    model_config = {"json_schema_extra": {"examples": [{"reason": "checked in Nexus: the labels are right"}]}}

@@ -1,9 +1,10 @@
 """Registry logic: numbering versions, finding them, training new ones, and moving aliases
-with their history. Its errors are answered by the app: `UnknownVersion` 404, `NoTrials` 422,
+with their history; the training audit's findings, which training needs resolved (dismissed) or
+forced. Its errors are answered by the app: `UnknownVersion` 404, `NoTrials` 422,
 `RegistryError` 409."""
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session, joinedload
@@ -12,15 +13,18 @@ from service.db import utcnow
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
 from service.markersets.models import MarkerSet
-from service.registry.models import Alias, AliasEvent, ModelVersion
-from service.registry.schemas import AliasEventOut, AliasOut
+from service.registry.models import Alias, AliasEvent, ModelVersion, TrialFinding
+from service.registry.schemas import AliasEventOut, AliasOut, FindingOut
 from service.trials.models import TrainingTrial
+
+if TYPE_CHECKING:
+    from autolabel.audit import Finding
 
 PRODUCTION = "production"
 
 
 class UnknownVersion(LookupError):
-    """A version number that the marker set does not have."""
+    """A version number (or audit finding) that the marker set does not have."""
 
 
 class NoTrials(ValueError):
@@ -41,8 +45,9 @@ def get_version(session: Session, marker_set_id: int, number: int) -> ModelVersi
 
 
 def request_training(session: Session, marker_set: MarkerSet, trial_ids: list[int] | None,
-                     params: dict[str, Any], cross_validate: bool) -> Job:
-    """Enqueue a `train` job on these trials of the marker set (None: all of them)."""
+                     params: dict[str, Any], cross_validate: bool, force: bool = False) -> Job:
+    """Enqueue a `train` job on these trials of the marker set (None: all of them); trials with
+    unresolved audit findings only with `force`. The job audits the trials again first."""
     stored = set(session.scalars(select(TrainingTrial.id)
                                  .where(TrainingTrial.marker_set_id == marker_set.id)))
     chosen = sorted(set(trial_ids)) if trial_ids else sorted(stored)
@@ -50,9 +55,85 @@ def request_training(session: Session, marker_set: MarkerSet, trial_ids: list[in
         raise NoTrials(f"marker set {marker_set.name!r} has no training trials: upload some first")
     if unknown := sorted(set(chosen) - stored):
         raise NoTrials(f"marker set {marker_set.name!r} has no trials {unknown}")
+    if not force:
+        require_resolved(session, chosen)
     payload = {"marker_set_id": marker_set.id, "trial_ids": chosen, "params": params,
-               "cross_validate": cross_validate}
+               "cross_validate": cross_validate, "force": force}
     return enqueue(session, "train", payload)
+
+
+def request_audit(session: Session, marker_set: MarkerSet) -> Job:
+    """Enqueue an `audit` job of all the marker set's trials (one at a time per marker set)."""
+    if session.scalar(select(TrainingTrial.id).where(TrainingTrial.marker_set_id == marker_set.id).limit(1)) is None:
+        raise NoTrials(f"marker set {marker_set.name!r} has no training trials: upload some first")
+    return enqueue(session, "audit", {"marker_set_id": marker_set.id}, dedupe_key=f"audit:{marker_set.id}")
+
+
+def findings(marker_set_id: int, state: str | None = None) -> Select:
+    """The audit findings on the marker set's trials, by trial and frame; `state` "unresolved"
+    or "dismissed" picks."""
+    query = _findings().where(TrainingTrial.marker_set_id == marker_set_id)
+    if state is not None:
+        query = query.where((TrialFinding.dismissed_at.is_(None)) == (state == "unresolved"))
+    return query
+
+
+def trial_findings(session: Session, trial_ids: list[int]) -> list[TrialFinding]:
+    """The audit findings on these trials, by trial and frame."""
+    return list(session.scalars(_findings().where(TrialFinding.trial_id.in_(trial_ids))))
+
+
+def _findings() -> Select:
+    return (select(TrialFinding).join(TrialFinding.trial).options(joinedload(TrialFinding.trial))
+            .order_by(TrialFinding.trial_id, TrialFinding.start, TrialFinding.id))
+
+
+def finding_out(finding: TrialFinding) -> FindingOut:
+    return FindingOut(id=finding.id, trial_id=finding.trial_id, file_name=finding.trial.file_name,
+                      subject=finding.trial.subject, labels=[finding.label_a, finding.label_b],
+                      start=finding.start, stop=finding.stop, evidence=finding.evidence, job_id=finding.job_id,
+                      state="unresolved" if finding.dismissed_at is None else "dismissed",
+                      dismissed_by=finding.dismissed_by, dismissed_at=finding.dismissed_at,
+                      reason=finding.reason, created_at=finding.created_at)
+
+
+def record_findings(session: Session, found: list[tuple[int, Finding]], job_id: int) -> None:
+    """Store what an audit found, `(trial id, finding)`, but for the findings stored before
+    (dismissed ones stay dismissed)."""
+    for trial_id, f in found:
+        key = {"trial_id": trial_id, "label_a": f["labels"][0], "label_b": f["labels"][1],
+               "start": f["start"], "stop": f["stop"]}
+        if session.scalars(select(TrialFinding.id).filter_by(**key)).first() is None:
+            session.add(TrialFinding(**key, evidence=f["evidence"], job_id=job_id))
+    session.flush()
+
+
+def require_resolved(session: Session, trial_ids: list[int]) -> None:
+    """Raise RegistryError naming the trials' unresolved findings, if they have any."""
+    unresolved = [f for f in trial_findings(session, trial_ids) if f.dismissed_at is None]
+    if unresolved:
+        named = "; ".join(f"trial {f.trial_id} ({f.trial.file_name}): finding {f.id}, {f.label_a} and {f.label_b} "
+                          f"look swapped in frames {f.start}-{f.stop}" for f in unresolved[:5])
+        more = f" and {len(unresolved) - 5} more" if len(unresolved) > 5 else ""
+        raise RegistryError(f"unresolved audit findings: {named}{more}. Dismiss them, leave the trials out, "
+                            f"or train with force")
+
+
+def dismiss(session: Session, finding: TrialFinding, *, actor: str, reason: str) -> TrialFinding:
+    """Resolve a finding by dismissing it (the labels are right after all)."""
+    if finding.dismissed_at is not None:
+        raise RegistryError(f"finding {finding.id} was dismissed already, by {finding.dismissed_by}")
+    finding.dismissed_by, finding.dismissed_at, finding.reason = actor, utcnow(), reason
+    session.flush()
+    return finding
+
+
+def get_finding(session: Session, marker_set_id: int, finding_id: int) -> TrialFinding:
+    """The finding `finding_id` on one of the marker set's trials."""
+    finding = session.scalars(findings(marker_set_id).where(TrialFinding.id == finding_id)).one_or_none()
+    if finding is None:
+        raise UnknownVersion(f"marker set {marker_set_id}: finding {finding_id} does not exist")
+    return finding
 
 
 def versions(marker_set_id: int) -> Select:
