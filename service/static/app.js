@@ -2,7 +2,7 @@
 import { ApiError, apiKey, get, signIn, signOut } from "./api.js";
 import { capturePage } from "./capture.js";
 import { FINISHED, h, progress, table, when } from "./dom.js";
-import { modelsPage } from "./models.js";
+import { auditSection, modelsPage } from "./models.js";
 import { uploadForm } from "./upload.js";
 
 const view = document.getElementById("view");
@@ -64,6 +64,7 @@ async function markerSetPage(id) {
   const page = await get(`/marker-sets/${id}/sessions?limit=500`);
   sessions.append(table("Sessions", ["Name", "Subject", "Date", "Uploaded"], page.items, (s) => [
     h("a", { href: `#/sessions/${s.id}` }, s.name), s.subject || "", s.date || "", when(s.created_at)]));
+  view.append(await auditSection(id));
 }
 
 function sessionPage(id) {
