@@ -146,9 +146,10 @@ def read_c3d(name: str, data: bytes, with_outputs: bool = False, limits: Limits 
     words = _frame_block(reader, data, name)[:, : 4 * n_points].reshape(-1, n_points, 4)
     scale = 1.0 if reader.point_scale < 0 else float(reader.point_scale)
     points = words[..., :3].astype(np.float64) * (scale * _to_mm(reader, name))
+    x, y, z = (points[..., k] for k in range(3))
     # Invalid: a negative residual word, or the all-zero position some writers give gaps.
-    invalid = np.signbit(words[..., 3]) | (words[..., :3] == 0).all(axis=2)
-    points[invalid | ~np.isfinite(points).all(axis=2)] = np.nan
+    invalid = np.signbit(words[..., 3]) | ((x == 0) & (y == 0) & (z == 0))
+    points[invalid | ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(z))] = np.nan
     outputs = set() if with_outputs else {s for key in MODEL_OUTPUTS for s in _strings(reader, "POINT:" + key)}
     keep = [i for i, label in enumerate(labels[:n_points]) if label not in outputs]
     subjects = _strings(reader, "SUBJECTS:NAMES")
@@ -265,13 +266,14 @@ def c3d_bytes(trial: Trial) -> bytes:
         to_mm = _to_mm(reader, trial.name)
         scale = -abs(float(reader.point_scale)) or -1.0
         descriptions = dict(zip(_strings(reader, "POINT:LABELS"), _strings(reader, "POINT:DESCRIPTIONS")))
-    valid = np.isfinite(trial.points).all(axis=2)
+    valid = np.isfinite(trial.points[..., 0]) & np.isfinite(trial.points[..., 1]) & np.isfinite(trial.points[..., 2])
     filled = trial.filled if trial.filled is not None else np.zeros(valid.shape, bool)
-    points = np.zeros((frames, n_points, 4), np.float32)
-    points[valid, :3] = trial.points[valid] / to_mm
+    block = np.zeros((frames, 4 * n_points + analog.shape[1]), np.float32)
+    block[:, 4 * n_points :] = analog
+    points = block[:, : 4 * n_points].reshape(frames, n_points, 4)
+    np.divide(trial.points, to_mm, out=points[..., :3], where=valid[..., None], casting="same_kind")
     # Residual word: 1 for a measured sample, 0 for a computed one, -1 for none.
     points[..., 3] = np.where(valid, np.where(filled, 0.0, 1.0), -1.0)
-    block = np.concatenate([points.reshape(frames, -1), analog], axis=1)
 
     n_channels = int(reader.analog_used) if reader is not None else 0
     writer = _BlockWriter(block, n_points, n_channels, trial.rate)

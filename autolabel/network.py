@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 def sensor_readings(box_points: np.ndarray, grid: tuple[int, int, int]) -> np.ndarray:
@@ -13,12 +14,27 @@ def sensor_readings(box_points: np.ndarray, grid: tuple[int, int, int]) -> np.nd
     `box_points` is `[B, N, 3]` in box units, NaN for absent points. The Gaussian separates
     per axis, so the sum is a product of three small factor tables contracted over points.
     """
-    valid = ~np.isnan(box_points[..., :1])
+    valid = ~np.isnan(box_points[..., 0])
     pts = np.nan_to_num(box_points)
     fx, fy, fz = (np.exp(-(pts[..., axis : axis + 1] - (np.arange(n, dtype=pts.dtype) + 0.5)) ** 2)
                   for axis, n in enumerate(grid))
-    xy = ((fx * valid)[..., :, None] * fy[..., None, :]).reshape(*fx.shape[:2], -1)  # [B, N, gx*gy], absent 0
+    xy = _outer(fx, fy, valid)  # [B, N, gx*gy], absent 0
     return np.matmul(xy.transpose(0, 2, 1), fz).reshape(len(box_points), -1)  # [B, gx*gy*gz]
+
+
+@njit(cache=True)
+def _outer(fx, fy, valid):  # pragma: no cover - compiled
+    """fx[b, n, i] * fy[b, n, j] at `[b, n, i * gy + j]`, 0 where the point is not `valid`."""
+    n_frames, n_points, gx = fx.shape
+    gy = fy.shape[2]
+    out = np.zeros((n_frames, n_points, gx * gy), dtype=fx.dtype)
+    for b in range(n_frames):
+        for n in range(n_points):
+            if valid[b, n]:
+                for i in range(gx):
+                    for j in range(gy):
+                        out[b, n, i * gy + j] = fx[b, n, i] * fy[b, n, j]
+    return out
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,15 @@
-"""The in-memory trial: what every reader returns and every writer takes."""
+"""The in-memory trial: what every reader returns and every writer takes.
+
+numpy is imported where it is used: the service's settings take `Limits` from here, and
+`autolabel keys list` should not pay for numpy.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class TrialError(ValueError):
@@ -45,9 +51,11 @@ class Limits:
             raise TrialError(f"{trial.name}: rate {trial.rate} Hz (expected more than 0 and at most {self.max_rate:g})")
         if not 0 <= trial.first_frame <= 2**31 - 1 - trial.n_frames:
             raise TrialError(f"{trial.name}: first frame {trial.first_frame} (expected 0 to 2**31 - 1 less the frames)")
-        beyond = np.argwhere(np.abs(trial.points) > self.max_coordinate)
-        if len(beyond):
-            frame, point, axis = beyond[0]
+        import numpy as np
+
+        flat = trial.points.reshape(-1)  # fmax and fmin skip NaN; all NaN compares False
+        if len(flat) and (np.fmax.reduce(flat) > self.max_coordinate or np.fmin.reduce(flat) < -self.max_coordinate):
+            frame, point, axis = np.argwhere(np.abs(trial.points) > self.max_coordinate)[0]
             raise TrialError(f"{trial.name}: coordinate {trial.points[frame, point, axis]} of "
                              f"{trial.labels[point]!r} in frame {trial.first_frame + frame} is beyond "
                              f"{self.max_coordinate:g} mm")
