@@ -118,22 +118,20 @@ class _Labelled:
             for start, stop, method in marker["gaps_filled"]:
                 self.method[start:stop, column[name]] = 1 + METHODS.index(method)
         for part in report["fragments"]:
-            self._new_fragment(np.s_[part["start"] : part["stop"]], column[part["label"]], part["confidence"])
+            self._new_fragment(part["start"], part["stop"], column[part["label"]], part["confidence"])
         present = self.present()
         for m in range(len(self.names)):  # unlabelled points, and any sample no fragment names
             unnamed = present[:, m] & (self.method[:, m] == 0) & (self.fragment[:, m] < 0)
             for start, stop in zip(*runs(unnamed)):
-                self._new_fragment(np.s_[start:stop], m, EDITED)
+                self._new_fragment(start, stop, m, EDITED)
 
     def present(self) -> np.ndarray:
         return ~np.isnan(self.points[..., 0])
 
-    def _new_fragment(self, frames, m: int, confidence: float) -> None:
-        """Make the measured samples of point `m` at `frames` (a slice or mask) one new fragment."""
-        measured = np.zeros(len(self.points), bool)
-        measured[frames] = True
-        measured &= ~np.isnan(self.points[:, m, 0]) & (self.method[:, m] == 0)
-        self.fragment[measured, m] = len(self.confidence)
+    def _new_fragment(self, start: int, stop: int, m: int, confidence: float) -> None:
+        """Make the measured samples of point `m` in frames `[start, stop)` one new fragment."""
+        measured = ~np.isnan(self.points[start:stop, m, 0]) & (self.method[start:stop, m] == 0)
+        self.fragment[start:stop, m][measured] = len(self.confidence)
         self.confidence.append(confidence)
 
     def _new_point(self) -> int:
@@ -153,7 +151,7 @@ class _Labelled:
         for m in (a, b):
             self.fragment[frames, m] = -1
             for start, stop in zip(*runs(frames)):
-                self._new_fragment(np.s_[start:stop], m, EDITED)
+                self._new_fragment(start, stop, m, EDITED)
 
     def unlabel(self, frames: np.ndarray, m: int) -> None:
         """Make the measured samples of label `m` at `frames` a new unlabelled point; drop its
