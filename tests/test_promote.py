@@ -1,6 +1,14 @@
 """Corrections feed the registry, end to end over HTTP with real workers: train; label a capture
 whose labelling has errors; correct it and accept it; promote it; retrain; the manifest lists the
-capture, and the new version labels it without the errors."""
+capture, and the new version labels it without the errors.
+
+The errors are the labeller's own, not planted: a quick model (3 epochs on subjects 01 and 02)
+labels a simulated capture of subject 03 (occlusions and ghosts) with some labels carrying other
+markers' points or ghosts (on 2026-12-15: 506 of 11,707 samples, 95.7 % correct). The test plays
+the person: it unlabels every wrong stretch, then assigns the unlabelled points to their markers,
+both through the corrections API, with the simulation's truth as its eyes. Version 2, trained
+with the corrected capture, must label none of those samples wrong (it labelled all correctly).
+"""
 from __future__ import annotations
 
 import dataclasses
