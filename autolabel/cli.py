@@ -57,6 +57,8 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     label.add_argument("--model", required=True, help="model file from `autolabel train`")
     label.add_argument("--out", required=True, metavar="LABELLED", help="labelled output (.c3d or .trc)")
     label.add_argument("--report", metavar="REPORT.json", help="write the labelling report here")
+    label.add_argument("--static", metavar="STATIC", help="the session's static trial (unlabelled, same subject): "
+                       "labelled first, its geometry calibrates the subject for the capture")
     _add_options(label.add_argument_group("labelling"), LabelOptions)
     label.set_defaults(handler=_label)
 
@@ -151,13 +153,15 @@ def _label(args: argparse.Namespace) -> int:
     from autolabel.params import LabelOptions
 
     model = Labeller.load(args.model)
+    options = LabelOptions(**_given(args, LabelOptions))
+    static = model.label(read_trial(args.static), options=options)[0] if args.static else None
     capture = read_trial(args.capture)
     with tqdm(total=100, desc="labelling", unit="%", disable=None, leave=False) as bar:
         def progress(fraction: float, message: str) -> None:
             bar.set_postfix_str(message)
             bar.update(round(100 * fraction) - bar.n)
 
-        labelled, report = model.label(capture, progress, options=LabelOptions(**_given(args, LabelOptions)))
+        labelled, report = model.label(capture, progress, options=options, static=static)
     write_trial(args.out, labelled)
     if args.report:
         Path(args.report).write_text(json.dumps(report, indent=1))

@@ -6,23 +6,25 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from autolabel.kinds import movement_kind
 from autolabel.simulate import evaluate, overall
 from autolabel.trial import Trial
 
 Progress = Callable[[float, str], None]
 TRAINING_SUBJECTS = 5  # at most this many other subjects train each held-out subject's model
-STATIC = ("*static*", "*_ST.*")  # static (calibration) trials, left out of a dataset by default
 
 
 @dataclass
 class Loso:
     """The scores of one capture condition: `rows`, one per held-out subject (an `overall` of its
     trials, with `subject`, `trained_on` and `training_frames`), the `worst` of them (least right,
-    then most wrong) and `total`, over all held-out samples."""
+    then most wrong), `total`, over all held-out samples, and `kinds`, the total per movement
+    kind of the held-out trials (`movement_kind`)."""
 
     rows: list[dict]
     worst: dict
     total: dict
+    kinds: dict[str, dict]
 
 
 def subject_of(trial: Trial, path: str | Path | None = None) -> str:
@@ -44,7 +46,7 @@ def by_subject(trials: list[Trial], paths: list[str | Path] | None = None) -> di
 
 def dataset_files(folder: str | Path, patterns: list[str] | None = None) -> list[Path]:
     """The trial files of a dataset folder whose subfolders are subjects: those matching any of
-    `patterns` (default: every .c3d and .trc file but static trials, `STATIC`)."""
+    `patterns` (default: every .c3d and .trc file but static trials, see `movement_kind`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: not a folder")
@@ -52,7 +54,7 @@ def dataset_files(folder: str | Path, patterns: list[str] | None = None) -> list
     if patterns:
         return [p for p in files if any(fnmatch.fnmatch(p.name, pattern) for pattern in patterns)]
     return [p for p in files if p.suffix.lower() in (".c3d", ".trc")
-            and not any(fnmatch.fnmatch(p.name.lower(), s.lower()) for s in STATIC)]
+            and movement_kind(p.name) != "static"]
 
 
 def read_dataset(folder: str | Path, patterns: list[str] | None = None) -> dict[str, list[Trial]]:
@@ -84,13 +86,23 @@ def leave_one_subject_out(groups: dict[str, list[Trial]], params: dict, conditio
     if len(subjects) < 2:
         raise ValueError(f"leave one subject out needs two subjects or more, got {subjects}")
     rows: dict[str, list[dict]] = {name: [] for name in conditions}
+    trials: dict[str, list[dict]] = {name: [] for name in conditions}
     for i, subject in enumerate(subjects):
         others = training_subjects(subjects, subject, at_most)
         step = (lambda f, m, i=i, s=subject: progress((i + f) / len(subjects), f"without {s}: {m}")) if progress else None
         model = Labeller(**params).fit([t for s in others for t in groups[s]], progress=step)
         for name, options in conditions.items():
-            total = overall(evaluate(model, groups[subject], seed=seed, **options), subject)
-            rows[name].append({"subject": subject, **total, "trained_on": others,
+            results = evaluate(model, groups[subject], seed=seed, **options)
+            trials[name] += results
+            rows[name].append({"subject": subject, **overall(results, subject), "trained_on": others,
                                "training_frames": model.metrics_["training_frames"]})
-    return {name: Loso(r, min(r, key=lambda row: (row["correct"], -row["wrong"])), overall(r, "all subjects"))
-            for name, r in rows.items()}
+    return {name: Loso(r, min(r, key=lambda row: (row["correct"], -row["wrong"])), overall(r, "all subjects"),
+                       _by_kind(trials[name])) for name, r in rows.items()}
+
+
+def _by_kind(results: list[dict]) -> dict[str, dict]:
+    """`overall` of per-trial scores, per movement kind of the trials."""
+    kinds: dict[str, list[dict]] = {}
+    for result in results:
+        kinds.setdefault(movement_kind(result["trial"]), []).append(result)
+    return {kind: overall(group, kind) for kind, group in sorted(kinds.items())}

@@ -66,7 +66,8 @@ def learn(trials: list[np.ndarray]) -> Geometry:
     for points in trials:
         sample = points[:: max(1, len(points) // SAMPLE)]
         d = np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1)
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a marker the trial lacks: all NaN
             means.append(np.nanmean(d, axis=0))
             spreads.append(np.nanstd(d, axis=0))
     means, spreads = np.array(means), np.array(spreads)
@@ -90,6 +91,18 @@ def learn(trials: list[np.ndarray]) -> Geometry:
                     tetrahedra, handedness)
 
 
+def shape_misfit(geometry: Geometry, tracks: np.ndarray) -> float:
+    """How badly labelled trajectories `[F, M, 3]` break the training subjects' rigid distances,
+    scaled to this subject's size: the mean clipped squared z-score over every pair and frame."""
+    partners = np.maximum(geometry.partners, 0)
+    d = np.sqrt(((tracks[:, :, None] - tracks[:, partners]) ** 2).sum(axis=-1))  # [F, M, K]
+    d[:, geometry.partners < 0] = np.nan
+    if np.isnan(d).all():
+        return CLIP
+    prior = geometry.prior(float(np.nanmedian(d / geometry.distance)))
+    return float(np.nanmean(np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP)))
+
+
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
     """Normalised signed volumes `[F, T]` of tetrahedra `[T, 4]` (a, b, c, d) in `[F, M, 3]`:
     det(b - a, c - a, d - a) / (|b - a| |c - a| |d - a|), in [-1, 1]; NaN where one is missing."""
@@ -109,7 +122,8 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
             if rigid[b, c] and rigid[b, d] and rigid[c, d]:
                 found.add(tuple(sorted((m, int(b), int(c), int(d)))))
     tetrahedra = np.array(sorted(found), dtype=np.int64).reshape(-1, 4)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra a trial lacks a marker of: all NaN
         medians = np.array([np.nanmedian(volumes(points[:: max(1, len(points) // SAMPLE)], tetrahedra), axis=0)
                             for points in trials]).reshape(len(trials), len(tetrahedra))
     seen = ~np.isnan(medians)
@@ -118,6 +132,57 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
     agreed = (np.abs(np.where(seen, sign, 0).sum(axis=0)) == seen.sum(axis=0)) & (seen.sum(axis=0) >= 2)
     keep = clear & agreed
     return tetrahedra[keep], np.where(seen, sign, 0).sum(axis=0)[keep].clip(-1, 1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The subject's own geometry, measured on one of its labelled trials (the session's static
+    trial): its pairs' distances, and tetrahedra `[T, 4]` of rigid markers with the handedness
+    `[T]` they have on this subject, whose plates may sit turned from the training subjects'."""
+
+    reference: Reference
+    tetrahedra: np.ndarray
+    handedness: np.ndarray
+
+
+STATIC_MISFIT = 2.5  # a static trial whose labelling breaks the training distances more (`shape_misfit`) calibrates nothing
+# (on five running static trials: 1.2-2.3 as truly labelled, 3.3-5.4 as labelled by models that had never seen the pose)
+# A static pose is one pose: pairs across a joint or on skin sit up to 40 mm off their distance in
+# movement there, and flat tetrahedra turn. So a static trial calibrates only the pairs that keep
+# their distance within STATIC_STEADY (sd, mm) in training, cluster plates and bony segments, and
+# the tetrahedra whose handedness is at least STATIC_HANDED. (On three running trials of two
+# subjects, with all pairs and tetrahedra: 90 % right against 97 % without the static trial;
+# with these: 97.4-100 % right and 0.00-0.02 % wrong.)
+STATIC_STEADY = 3.0
+STATIC_HANDED = 0.3
+
+
+def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
+    """The subject's `Calibration` from its labelled trajectories `[F, M, 3]`: the calibrated
+    steady pairs (`calibrate`, with the tolerance of a new subject's movement), and every
+    tetrahedron of mutual partners whose handedness is clear in this trial. None when the
+    labelling itself breaks the training subjects' distances (`STATIC_MISFIT`): a calibration
+    from wrong labels would spread them."""
+    if shape_misfit(geometry, tracks) > STATIC_MISFIT:
+        return None
+    partners = geometry.partners
+    mutual = np.zeros((len(partners),) * 2, dtype=bool)
+    rows = np.repeat(np.arange(len(partners)), partners.shape[1])
+    mutual[rows[partners.ravel() >= 0], partners.ravel()[partners.ravel() >= 0]] = True
+    mutual &= mutual.T
+    found = {tuple(sorted((m, int(b), int(c), int(d))))
+             for m, row in enumerate(partners) for b, c, d in combinations(row[row >= 0], 3)
+             if mutual[b, c] and mutual[b, d] and mutual[c, d]}
+    tetrahedra = np.array(sorted(found), dtype=np.int64).reshape(-1, 4)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra never seen whole: all NaN
+        median = np.nanmedian(volumes(tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)], tetrahedra), axis=0)
+    clear = np.abs(np.nan_to_num(median)) >= STATIC_HANDED
+    own = calibrate(geometry, tracks)  # a static pose barely moves: its spread says little of a movement's
+    steady = ~np.isnan(own.distance) & (geometry.within <= STATIC_STEADY)
+    reference = Reference(partners, np.where(steady, own.distance, np.nan),
+                          np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
+    return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64))
 
 
 def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
@@ -232,7 +297,7 @@ GOOD = 1.5  # ... and below which a label fits it
 
 
 def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geometry: Geometry,
-           reject: float) -> Labelling:
+           reject: float, subject: Calibration | None = None) -> Labelling:
     """The labelling re-decided against the subject's rigid geometry.
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
@@ -242,20 +307,25 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
     cost within `reject`) are considered. Where the geometry can judge a labelled fragment, its
     fit is the fragment's confidence.
+
+    With the `subject`'s own calibration (from its static trial), its distances stand in for the
+    training subjects' and for those calibrated on this capture, and its handedness for theirs.
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
     plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
-    _follow_prior(state, geometry, plausible)
-    for a, b in _handed_pairs(geometry):
+    _follow_prior(state, geometry, plausible, subject)
+    handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
+                                                                               subject.handedness)
+    for a, b in _handed_pairs(handed[0]):
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
-        for block in _mirrored(state, geometry, a, b, overlapping_blocks(state.spans, members)):
+        for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
             swapped = np.where(state.labels[block] == a, b, a)
             for f in block:  # all taken first: the two labels' fragments share frames
                 state.move(int(f), -1)
             for f, m in zip(block, swapped):
                 state.move(int(f), int(m))
-    reference = _follow_calibration(state, geometry, plausible)
+    reference = _follow_calibration(state, geometry, plausible, subject)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
     for f in np.flatnonzero(state.labels >= 0):
@@ -266,14 +336,18 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     return Labelling(state.labels, confidence)
 
 
-def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> None:
-    """Move labels where the training subjects' distances, scaled to this subject, fit another
-    fragment far better; the best move first, since one that fits well may free the label
-    another needs. A labelled fragment moves only when its own label fits it poorly."""
+def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
+                  subject: Calibration | None) -> None:
+    """Move labels where the training subjects' distances, scaled to this subject (or the
+    `subject`'s own, where calibrated), fit another fragment far better; the best move first,
+    since one that fits well may free the label another needs. A labelled fragment moves only
+    when its own label fits it poorly."""
     labels, span = state.labels, state.spans
     own_subject = calibrate(geometry, state.tracks)
     ratio = own_subject.distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
+    if subject is not None:
+        prior = _preferring(subject.reference, prior)
     fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
@@ -324,13 +398,16 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
 
-def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:
-    """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
-    that breaks them and give an unlabelled fragment the one free label that fits it. Returns
-    the calibration of the result."""
+def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
+                        subject: Calibration | None) -> Reference:
+    """Twice: calibrate the pairs to this subject (the `subject`'s calibration first, where it
+    has them), then, longest first, leave out every label that breaks them and give an
+    unlabelled fragment the one free label that fits it. Returns the calibration of the result."""
     order = np.argsort(state.spans[:, 0] - state.spans[:, 1], kind="stable")
+    measured = lambda: calibrate(geometry, state.tracks) if subject is None else _preferring(  # noqa: E731
+        subject.reference, calibrate(geometry, state.tracks))
     for _ in range(2):
-        reference = calibrate(geometry, state.tracks)
+        reference = measured()
         own, judged = state.own_misfits(state.labels, reference)
         for f in order:
             if state.labels[f] >= 0:
@@ -340,7 +417,14 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
             best = _best_label(state, int(f), reference, plausible[f])
             if best is not None:
                 state.move(int(f), best)
-    return calibrate(geometry, state.tracks)
+    return measured()
+
+
+def _preferring(first: Reference, then: Reference) -> Reference:
+    """`first`'s distances and tolerances where it has them, `then`'s elsewhere."""
+    known = ~np.isnan(first.distance)
+    return Reference(first.partners, np.where(known, first.distance, then.distance),
+                     np.where(known, first.tolerance, then.tolerance))
 
 
 def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray) -> int | None:
@@ -358,25 +442,26 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
     return None
 
 
-def _handed_pairs(geometry: Geometry) -> list[tuple[int, int]]:
-    """The label pairs that share a tetrahedron of known handedness."""
-    pairs = {(int(t[i]), int(t[j])) for t in geometry.tetrahedra for i, j in combinations(range(4), 2)}
+def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:
+    """The label pairs that share one of the tetrahedra (of known handedness)."""
+    pairs = {(int(t[i]), int(t[j])) for t in tetrahedra for i, j in combinations(range(4), 2)}
     return sorted(pairs)
 
 
-def _mirrored(state: Labelled, geometry: Geometry, a: int, b: int, blocks: list[np.ndarray]) -> list[np.ndarray]:
+def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a: int, b: int,
+              blocks: list[np.ndarray]) -> list[np.ndarray]:
     """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
     swapped: the tetrahedra that hold both lose their handedness as labelled, and all that hold
     either keep it with the two exchanged. Judged on `CALIBRATION_FRAMES` spread over the capture."""
-    both = (geometry.tetrahedra == a).any(axis=1) & (geometry.tetrahedra == b).any(axis=1)
-    either = np.flatnonzero((geometry.tetrahedra == a).any(axis=1) | (geometry.tetrahedra == b).any(axis=1))
+    both = (tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)
+    either = np.flatnonzero((tetrahedra == a).any(axis=1) | (tetrahedra == b).any(axis=1))
     n_frames = len(state.tracks)
     frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
     tracks = state.tracks[frames]
     exchanged = tracks.copy()
     exchanged[:, [a, b]] = tracks[:, [b, a]]
-    signs = geometry.handedness[either]
-    v, w = volumes(tracks, geometry.tetrahedra[either]), volumes(exchanged, geometry.tetrahedra[either])
+    signs = handedness[either]
+    v, w = volumes(tracks, tetrahedra[either]), volumes(exchanged, tetrahedra[either])
     judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
     agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
     mirrored = judged & both[either]

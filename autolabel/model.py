@@ -5,6 +5,7 @@ import dataclasses
 import json
 import os
 import platform
+import warnings
 import zipfile
 from typing import Callable, BinaryIO
 
@@ -16,7 +17,7 @@ from autolabel.intervals import pack, runs
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
 from autolabel.params import LabelOptions, TrainingParams, check
-from autolabel.report import FragmentReport, MarkerReport, Report, Section
+from autolabel.report import Calibration, FragmentReport, Found, MarkerReport, Report, Section
 from autolabel.tracking import Fragments, Labelling
 from autolabel.trial import Trial, TrialError
 
@@ -43,7 +44,6 @@ HEADING_FRAMES = 120  # frames, spread over the capture, whose mean shape correc
 # Procrustes corrections after the search. On five simulated captures the first turned the
 # heading by 2-12 degrees, the second by under 0.1 and the third by under 0.002.
 HEADING_CORRECTIONS = 3
-MISFIT_CLIP = 150.0  # mm: a point or estimate farther than this from any other counts this much
 BOX_FRAMES = 2000  # frames, spread over the capture, whose quantiles bound the sensor box
 
 
@@ -88,15 +88,20 @@ class Labeller(TrainingParams):
         markers = list(self.markers) if self.markers else _common_labels(trials)
         if len(markers) < 3:
             raise TrialError("the training trials share fewer than 3 marker labels")
+        unseen = [m for m in markers if not any(m in trial.labels for trial in trials)]
+        if unseen:
+            raise TrialError(f"no training trial labels {', '.join(unseen)}")
+        tracks = [_marker_tracks(trial, markers) for trial in trials]  # a marker a trial lacks: hidden throughout
         torch.manual_seed(self.seed)
         shapes, boxes, reference, radii = [], [], None, []
-        for trial in trials:
-            points = trial.marker_points(markers)
+        for trial, points in zip(trials, tracks):
             vertical = self._vertical(trial, points)
             centred = points - centroids(points)[:, None]
             radii.append(body_radius(centred))
             flat = centred @ rotation(vertical, 0.0)
-            mean_shape = np.nanmean(flat, axis=0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a marker the trial lacks: all NaN
+                mean_shape = np.nanmean(flat, axis=0)
             if reference is None:
                 heading = principal_heading(flat)
                 reference = mean_shape @ rotation(2, heading)
@@ -108,7 +113,7 @@ class Labeller(TrainingParams):
             boxes.append(np.broadcast_to(np.stack([lo, hi]), (len(body), 2, 3)))
         self.markers_ = markers
         self.body_radius_ = max(radii)
-        self.geometry_ = geometry.learn([trial.marker_points(markers) for trial in trials])
+        self.geometry_ = geometry.learn(tracks)
         self.reference_shape_ = np.nanmean(np.concatenate(shapes), axis=0)
         pool = torch.as_tensor(np.concatenate(shapes), dtype=torch.float32)
         pool_box = torch.as_tensor(np.concatenate(boxes), dtype=torch.float32)
@@ -221,8 +226,11 @@ class Labeller(TrainingParams):
     def estimate(self, points: np.ndarray, vertical: int) -> tuple[np.ndarray, float]:
         """Network estimates `[F, M, 3]` (world mm) for anonymous points, and the heading used.
 
-        The heading is searched: the network is asked under every candidate heading and the
-        one whose estimates best match the measured points wins.
+        The heading is searched: the network is asked under every candidate heading, its
+        estimates label the points frame by frame, and the heading whose labelling best keeps
+        the training subjects' rigid distances wins. (The estimates' plain distance to the
+        points cannot tell a standing body's front from its back: a static pose in a running
+        model faced backwards.)
         """
         centre = centroids(points)
         centred = points - centre[:, None]
@@ -230,15 +238,9 @@ class Labeller(TrainingParams):
         spread = lambda n: centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), n)).astype(int)]]  # noqa: E731
         search, sample, box_sample = spread(SEARCH_FRAMES), spread(HEADING_FRAMES), spread(BOX_FRAMES)
 
-        def misfit(heading: float) -> float:
-            turn = rotation(vertical, heading)
-            est = self._predict(search, turn, *box(search @ turn, self.box_quantile))
-            d = np.sqrt(fill.squared_distances(est, search))  # [F, M, N]
-            d = np.minimum(np.nan_to_num(d, nan=MISFIT_CLIP), MISFIT_CLIP)
-            return float(d.min(axis=2).mean() + d.min(axis=1).mean())
-
         candidates = np.radians(np.arange(0, 360, HEADING_STEP))
-        heading = min(candidates, key=misfit)
+        heading = min(candidates, key=lambda h: geometry.shape_misfit(
+            self.geometry_, self._paired(search, rotation(vertical, h))))
         for _ in range(HEADING_CORRECTIONS):
             heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
@@ -251,25 +253,31 @@ class Labeller(TrainingParams):
         The paired points give the subject's mean shape, whose Procrustes angle to the mean
         shape of the training trials corrects a heading known only roughly.
         """
-        body = centred @ turn
-        est = self._predict(centred, turn, *box(body, self.box_quantile)) @ turn
-        paired = np.full_like(est, np.nan)
-        distances = np.sqrt(fill.squared_distances(est, body))  # [F, M, N]
-        for f in range(len(body)):
-            valid = np.flatnonzero(~np.isnan(body[f, :, 0]))
-            rows, cols = linear_sum_assignment(distances[f][:, valid])
-            paired[f, rows] = body[f, valid[cols]]
-        shape = np.nanmean(paired, axis=0)
+        shape = np.nanmean(self._paired(centred, turn) @ turn, axis=0)
         known = ~np.isnan(shape[:, 0])
         return -_mean_shape_angle(shape[known], self.reference_shape_[known])
 
+    def _paired(self, centred: np.ndarray, turn: np.ndarray) -> np.ndarray:
+        """The points `[F, M, 3]` paired one to one with the network's estimates under the body
+        frame `turn`, frame by frame (optimal assignment): a labelling of the frames."""
+        est = self._predict(centred, turn, *box(centred @ turn, self.box_quantile))
+        paired = np.full_like(est, np.nan)
+        distances = np.sqrt(fill.squared_distances(est, centred))  # [F, M, N]
+        for f in range(len(centred)):
+            valid = np.flatnonzero(~np.isnan(centred[f, :, 0]))
+            rows, cols = linear_sum_assignment(distances[f][:, valid])
+            paired[f, rows] = centred[f, valid[cols]]
+        return paired
+
     # ------------------------------------------------------------------------------ labelling
     def label(self, trial: Trial, progress: Progress | None = None, *,
-              options: LabelOptions | None = None) -> tuple[Trial, Report]:
+              options: LabelOptions | None = None, static: Trial | None = None) -> tuple[Trial, Report]:
         """Label a capture: the full autotracking procedure. Returns the labelled trial and a report.
 
         The labelled trial has one point per marker of the marker set, in order, then the
         points that took no label as `*0`, `*1`, ...; `filled` marks interpolated samples.
+        `static`, a labelled trial of the same subject (its static trial, labelled first),
+        calibrates the subject's geometry; without it the capture calibrates itself.
         """
         step = progress or (lambda fraction, message: None)
         options = options or LabelOptions()
@@ -299,7 +307,8 @@ class Labeller(TrainingParams):
                              options.near_reach, options.reject_cost)
         labelling = _check_unsure(fragments, labelling, ~sure, ranking, options.near_reach, options.reject_cost)
         # The network proposes; the subject's rigid geometry disposes.
-        decided = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost)
+        subject = None if static is None else geometry.calibration(self.geometry_, _marker_tracks(static, self.markers_))
+        decided = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost, subject)
         labelling = decided.floored(options.min_confidence)
         step(0.8, "filling gaps")
         measured = fragments.trajectories(labelling, n_markers)
@@ -323,6 +332,8 @@ class Labeller(TrainingParams):
                        for f in np.flatnonzero(labelling.labels >= 0)],
             unlabelled_fragments=int((labelling.labels < 0).sum()),
             doubtful_frames=_ranges(doubtful),
+            calibration=_calibration_report(static, subject),
+            found=self._found(trial, seeds),
         )
         step(1.0, "labelled")
         extra = _unlabelled(fragments, labelling)
@@ -331,6 +342,18 @@ class Labeller(TrainingParams):
         out = Trial(names, np.concatenate([markers, extra], axis=1), trial.rate, trial.first_frame, vertical,
                     trial.name, trial.subject, all_filled, trial.source)
         return out, report
+
+    def _found(self, trial: Trial, seeds: tracking.Seeding) -> Found:
+        """How `label` found the vertical, the heading, the sections and their seeds."""
+        vertical = ("given by the model" if self.vertical is not None else "given by the file"
+                    if trial.vertical is not None else "the axis along which the body's points spread most")
+        trusted = int(np.count_nonzero(seeds.trusted[seeds.seeds]))
+        return Found(vertical=vertical,
+                     heading=f"of {int(360 / HEADING_STEP)} headings tried, the one whose network labelling best keeps "
+                             f"the training distances, then {HEADING_CORRECTIONS} corrections from the subject's mean shape",
+                     sections=f"{len(seeds.sections)} between minima of the visible point count",
+                     seeds=f"the most complete frame of each section; {trusted} of {len(seeds.seeds)} as complete as "
+                           "the training frames")
 
     def _check_is_fitted(self) -> None:
         if not hasattr(self, "net_"):
@@ -395,6 +418,25 @@ def _is_torch_file(file: str | os.PathLike | BinaryIO) -> bool:
             return any(entry.endswith("/data.pkl") for entry in archive.namelist())
     except (OSError, zipfile.BadZipFile):
         return False
+
+
+def _calibration_report(static: Trial | None, subject: geometry.Calibration | None) -> Calibration:
+    """Which calibration decided the labels, for the report."""
+    if subject is not None:
+        return Calibration(source="static trial", file=static.name, pairs=int((~np.isnan(subject.reference.distance)).sum()),
+                           note="")
+    note = "" if static is None else "the static trial's labels break the training distances: not used"
+    return Calibration(source="own frames", file=None if static is None else static.name, pairs=None, note=note)
+
+
+def _marker_tracks(trial: Trial, markers: list[str]) -> np.ndarray:
+    """The trial's positions `[F, M, 3]` of `markers`, NaN for those it does not label."""
+    index = {label: i for i, label in enumerate(trial.labels)}
+    tracks = np.full((trial.n_frames, len(markers), 3), np.nan)
+    for m, name in enumerate(markers):
+        if name in index:
+            tracks[:, m] = trial.points[:, index[name]]
+    return tracks
 
 
 def _recheck(fragments: Fragments, labelling: Labelling, ranking: np.ndarray, doubtful: np.ndarray,

@@ -30,6 +30,28 @@ class FragmentReport(TypedDict):
     confidence: float
 
 
+class Calibration(TypedDict):
+    """Which geometry of the subject decided the labels: `static trial` (the session's, named in
+    `file`, with the number of marker pairs it calibrated) or `own frames` (the capture's own
+    confident labels, calibrated while labelling); `note` says why a static trial given was not
+    used."""
+
+    source: str
+    file: str | None
+    pairs: int | None
+    note: str
+
+
+class Found(TypedDict):
+    """How the labelling found its frame of reference, in words: the vertical axis, the heading,
+    the sections and their seed frames. None of them needs a subject who travels."""
+
+    vertical: str
+    heading: str
+    sections: str
+    seeds: str
+
+
 class Report(TypedDict):
     """The report of one labelling; `doubtful_frames` are the `[start, stop)` ranges to review."""
 
@@ -45,3 +67,5 @@ class Report(TypedDict):
     fragments: list[FragmentReport]
     unlabelled_fragments: int
     doubtful_frames: list[tuple[int, int]]
+    calibration: Calibration
+    found: Found

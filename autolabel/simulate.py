@@ -349,17 +349,23 @@ def score(labelled: Trial, truth: np.ndarray, markers: list[str], report: dict |
     return result
 
 
-def evaluate(model, trials: list[Trial], *, seed: int = 0, **capture_options) -> list[dict]:
+def evaluate(model, trials: list[Trial], *, seed: int = 0, static: Trial | None = None,
+             **capture_options) -> list[dict]:
     """Label a simulated capture of every trial with `model`; one score per trial (see `score`).
 
     `capture_options` go to `simulate`; trial i uses seed `seed + i`. Markers of the model
-    that a trial lacks are left out of its score.
+    that a trial lacks are left out of its score. With the subject's `static` trial, a capture
+    of it (seed `seed + len(trials)`) is labelled first and calibrates the subject for every trial.
     """
+    calibration = None
+    if static is not None:
+        markers = [m for m in model.markers_ if m in static.labels]
+        calibration = model.label(simulate(static, markers, seed=seed + len(trials), **capture_options).capture)[0]
     results = []
     for i, trial in enumerate(trials):
         markers = [m for m in model.markers_ if m in trial.labels]
         simulated = simulate(trial, markers, seed=seed + i, **capture_options)
-        labelled, report = model.label(simulated.capture)
+        labelled, report = model.label(simulated.capture, static=calibration)
         extras = simulated.extras if capture_options.get("as_recorded") else None
         results.append({"trial": trial.name, **score(labelled, simulated.truth, markers, report, extras)})
     return results
