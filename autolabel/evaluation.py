@@ -74,12 +74,15 @@ def training_subjects(subjects: list[str], held_out: str, at_most: int = TRAININ
 
 
 def leave_one_subject_out(groups: dict[str, list[Trial]], params: dict, conditions: dict[str, dict], *,
-                          at_most: int = TRAINING_SUBJECTS, seed: int = 0,
+                          train_kinds: set[str] | None = None, at_most: int = TRAINING_SUBJECTS, seed: int = 0,
                           progress: Progress | None = None) -> dict[str, Loso]:
     """For every subject in turn, fit a `Labeller(**params)` on the trials of (at most `at_most`)
-    other subjects and label simulated captures of the held-out subject's trials under every
-    condition (name: options of `autolabel.simulate.simulate`, e.g. `{"profiles": "harsh"}`).
-    Returns the scores of each condition."""
+    other subjects (only those of `train_kinds`, movement kinds, if given) and label simulated
+    captures of the held-out subject's trials under every condition (name: options of
+    `autolabel.simulate.simulate`, e.g. `{"profiles": "harsh"}`, and two of its own: `kinds`,
+    the movement kinds labelled (default: all), and `with_static`, whether the subject's static
+    trial is labelled first and calibrates the others; subjects without one are left out of
+    that condition). Returns the scores of each condition."""
     from autolabel.model import Labeller
 
     subjects = list(groups)
@@ -90,14 +93,23 @@ def leave_one_subject_out(groups: dict[str, list[Trial]], params: dict, conditio
     for i, subject in enumerate(subjects):
         others = training_subjects(subjects, subject, at_most)
         step = (lambda f, m, i=i, s=subject: progress((i + f) / len(subjects), f"without {s}: {m}")) if progress else None
-        model = Labeller(**params).fit([t for s in others for t in groups[s]], progress=step)
+        model = Labeller(**params).fit([t for s in others for t in groups[s]
+                                        if train_kinds is None or movement_kind(t.name) in train_kinds], progress=step)
         for name, options in conditions.items():
-            results = evaluate(model, groups[subject], seed=seed, **options)
+            options = dict(options)
+            kinds, with_static = options.pop("kinds", None), options.pop("with_static", False)
+            tests = [t for t in groups[subject] if kinds is None or movement_kind(t.name) in kinds]
+            static = next((t for t in groups[subject] if movement_kind(t.name) == "static"), None)
+            if with_static:
+                tests = [t for t in tests if t is not static]
+            if with_static and static is None or not tests:
+                continue
+            results = evaluate(model, tests, seed=seed, static=static if with_static else None, **options)
             trials[name] += results
             rows[name].append({"subject": subject, **overall(results, subject), "trained_on": others,
                                "training_frames": model.metrics_["training_frames"]})
     return {name: Loso(r, min(r, key=lambda row: (row["correct"], -row["wrong"])), overall(r, "all subjects"),
-                       _by_kind(trials[name])) for name, r in rows.items()}
+                       _by_kind(trials[name])) for name, r in rows.items() if r}
 
 
 def _by_kind(results: list[dict]) -> dict[str, dict]:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from autolabel import Labeller, TrialError, read_trial
+from autolabel.evaluation import leave_one_subject_out
 from autolabel.kinds import movement_kind
 from autolabel.model import _mean_shape_angle
 from autolabel.normalise import centroids, rotation
@@ -77,3 +78,16 @@ def test_movement_kinds_come_from_the_file_names(data):
     assert {names[n] for n in ("walking1.trc", "walkingTS2.trc", "walkingTO4.trc")} == {"walking"}
     assert movement_kind("subject01/Run_3.trc") == "running"
     assert movement_kind("2014001_ST.c3d") == "static" and movement_kind("2014001_C4_01.c3d") == "unknown"
+
+
+def test_leave_one_subject_out_trains_and_labels_the_kinds_asked_for(running):
+    groups = {s: [running(s, "Run_3.trc"), running(s, "static.trc")] for s in ("subject01", "subject03")}
+    markers = [m for m in groups["subject01"][0].labels[:40] if all(m in t.labels for g in groups.values() for t in g)]
+    scores = leave_one_subject_out(groups, {"markers": markers, "epochs": 2}, {
+        "runs": {"kinds": {"running"}}, "runs, static first": {"kinds": {"running"}, "with_static": True},
+        "statics": {"kinds": {"static"}}}, train_kinds={"running"})
+    for row in scores["runs"].rows:  # trained on the other subject's run alone
+        other = next(s for s in groups if s != row["subject"])
+        assert row["trained_on"] == [other] and row["training_frames"] == groups[other][0].n_frames
+    assert set(scores["runs"].kinds) == {"running"} and set(scores["statics"].kinds) == {"static"}
+    assert scores["runs, static first"].total["samples"] == scores["runs"].total["samples"]
