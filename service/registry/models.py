@@ -25,7 +25,8 @@ class ModelVersion(Base):
     library_versions: Mapped[dict[str, Any]]
     training_job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"))
     dataset: Mapped[list[Any]]
-    """The manifest: one `{trial_id, sha256, subject, file_name}` per training trial."""
+    """The manifest: one `{trial_id, sha256, subject, file_name, ...}` per training trial; a trial
+    promoted from a capture names its `capture_id` and `revision`."""
     metrics: Mapped[dict[str, Any]]
     archived: Mapped[bool] = mapped_column(default=False)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
