@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import TypedDict
 
 import numpy as np
+from numba import njit
 
 from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn
 from autolabel.intervals import runs
@@ -67,10 +68,10 @@ class Swap:
 def audit(trials: list[Trial]) -> list[Finding]:
     """Suspected swaps in `trials` (labelled; `subject` set where known, else each trial is its
     own subject), trial by trial in the order given."""
-    markers = list(dict.fromkeys(label for trial in trials for label in trial.labels))
-    points = [_positions(trial, markers) for trial in trials]
     if len(trials) < 2:
         return []
+    markers = list(dict.fromkeys(label for trial in trials for label in trial.labels))
+    points = [_positions(trial, markers) for trial in trials]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs of markers that some trials lack
         geometry = learn(points)
@@ -147,13 +148,27 @@ def _scaled(geometry: Geometry, medians: list[np.ndarray], i: int) -> Reference:
     return Reference(geometry.partners, scale * others, geometry.prior(scale).tolerance)
 
 
-def _misfits(points: np.ndarray, reference: Reference, rows: np.ndarray) -> np.ndarray:
-    """Clipped squared z-scores `[F, len(rows), K]` of the rows' distances to their partners."""
-    partners = reference.partners[rows]
-    d = np.linalg.norm(points[:, rows, None] - points[:, np.maximum(partners, 0)], axis=-1)
-    z = (d - reference.distance[rows]) / reference.tolerance[rows]
-    z[:, partners < 0] = np.nan
-    return np.minimum(z**2, CLIP)
+def _misfits(points: np.ndarray, reference: Reference, rows: np.ndarray, order: np.ndarray | None = None) -> np.ndarray:
+    """Clipped squared z-scores `[F, len(rows), K]` of the rows' distances to their partners (NaN:
+    none, or not judged); `order[m]` is the point that label m stands for (default: its own)."""
+    at = np.arange(points.shape[1]) if order is None else order
+    return _misfit_kernel(points, at, rows, reference.partners, reference.distance, reference.tolerance, CLIP)
+
+
+@njit(cache=True)
+def _misfit_kernel(points, at, rows, partners, distance, tolerance, clip):  # pragma: no cover - compiled
+    out = np.full((points.shape[0], len(rows), partners.shape[1]), np.nan)
+    for f in range(points.shape[0]):
+        for i in range(len(rows)):
+            m = rows[i]
+            p = points[f, at[m]]
+            for k in range(partners.shape[1]):
+                b = partners[m, k]
+                if b >= 0:
+                    q = points[f, at[b]]
+                    d = np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
+                    out[f, i, k] = min(((d - distance[m, k]) / tolerance[m, k]) ** 2, clip)
+    return out
 
 
 def _swaps(points: np.ndarray, reference: Reference, check: Reference | None) -> list[Swap]:
@@ -161,24 +176,30 @@ def _swaps(points: np.ndarray, reference: Reference, check: Reference | None) ->
     is undone before the next is looked for. With `check`, a second reference, a swap is kept
     only where exchanging the two does not fit that one worse."""
     found: list[Swap] = []
+    now, everyone = points, np.arange(points.shape[1])
+    own = _own_misfits(now, reference, everyone)
     for _ in range(points.shape[1]):
-        now = _exchange(points, found)
-        swaps = [s for a, b in _candidate_pairs(now, reference) for s in _swapped_runs(now, reference, a, b)]
+        swaps = [s for a, b in _candidate_pairs(now, reference, own) for s in _swapped_runs(now, reference, a, b)]
         swaps = [s for s in swaps if check is None or _confirmed(now[s.start : s.stop], check, s.a, s.b)]
         if not swaps:
             break
         found.append(max(swaps, key=lambda s: s.gain))
+        now = _exchange(points, found)
+        own[found[-1].start : found[-1].stop] = _own_misfits(now[found[-1].start : found[-1].stop], reference, everyone)
     return sorted(found, key=lambda s: (s.start, s.a, s.b))
 
 
-def _candidate_pairs(points: np.ndarray, reference: Reference) -> set[tuple[int, int]]:
-    """Pairs (a, b), a < b: one is a suspect (misfit above SUSPECT) in MIN_FRAMES frames or more,
-    and the other is among the CANDIDATES labels whose points fit its partners best in those
-    frames, better than its own."""
-    rows = np.arange(points.shape[1])
+def _own_misfits(points: np.ndarray, reference: Reference, rows: np.ndarray) -> np.ndarray:
+    """Each label's mean misfit `[F, len(rows)]` to its partners, as labelled."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        own = np.nanmean(_misfits(points, reference, rows), axis=2)  # [F, M]
+        warnings.simplefilter("ignore", RuntimeWarning)  # labels not judged
+        return np.nanmean(_misfits(points, reference, rows), axis=2)
+
+
+def _candidate_pairs(points: np.ndarray, reference: Reference, own: np.ndarray) -> set[tuple[int, int]]:
+    """Pairs (a, b), a < b: one is a suspect (`own` misfit above SUSPECT) in MIN_FRAMES frames or
+    more, and the other is among the CANDIDATES labels whose points fit its partners best in
+    those frames, better than its own."""
     pairs = set()
     for a in np.flatnonzero((own > SUSPECT).sum(axis=0) >= MIN_FRAMES):
         keep = (reference.partners[a] >= 0) & ~np.isnan(reference.tolerance[a])
@@ -187,7 +208,7 @@ def _candidate_pairs(points: np.ndarray, reference: Reference) -> set[tuple[int,
         sample = points[frames[:: max(1, len(frames) // SCREENED)]]  # [T, M, 3]: each point tried as label a
         partners = reference.partners[a, keep]
         d = np.linalg.norm(sample[:, :, None] - sample[:, None, partners], axis=-1)  # [T, M, K]
-        mine = partners[None] == np.arange(len(own.T))[:, None]  # point b tried as a: its partner b is at a's point
+        mine = partners[None] == np.arange(points.shape[1])[:, None]  # point b tried as a: its partner b is at a's point
         d[:, mine] = np.linalg.norm(sample[:, partners] - sample[:, [a]], axis=-1)[:, np.nonzero(mine)[1]]
         z = np.minimum(((d - reference.distance[a, keep]) / reference.tolerance[a, keep]) ** 2, CLIP)
         with warnings.catch_warnings():
@@ -207,9 +228,9 @@ def _pair_misfits(points: np.ndarray, reference: Reference, a: int, b: int) -> t
     partners = reference.partners
     rows = np.flatnonzero(np.isin(np.arange(len(partners)), (a, b)) | np.isin(partners, (a, b)).any(axis=1))
     involved = np.isin(rows, (a, b))[:, None] | np.isin(partners[rows], (a, b))  # [R, K]
-    exchanged = points.copy()
-    exchanged[:, [a, b]] = points[:, [b, a]]
-    as_labelled, swapped = _misfits(points, reference, rows), _misfits(exchanged, reference, rows)
+    exchanged = np.arange(points.shape[1])
+    exchanged[[a, b]] = b, a
+    as_labelled, swapped = _misfits(points, reference, rows), _misfits(points, reference, rows, exchanged)
     valid = involved[None] & ~np.isnan(as_labelled) & ~np.isnan(swapped)
     valid &= ~np.isnan(points[:, [a, b], 0]).any(axis=1)[:, None, None]
     total = lambda m: np.where(valid, m, 0).sum(axis=(1, 2))  # noqa: E731
@@ -245,7 +266,7 @@ def _swapped_runs(points: np.ndarray, reference: Reference, a: int, b: int) -> l
 
 def _confirmed(points: np.ndarray, check: Reference, a: int, b: int) -> bool:
     """Whether exchanging a and b fits `check` no worse than as labelled over these frames."""
-    count, lab, swp = _pair_misfits(points, check, a, b)
+    _, lab, swp = _pair_misfits(points, check, a, b)
     return swp.sum() <= lab.sum()
 
 
