@@ -1,14 +1,15 @@
 """Audit of labelled trials: two labels swapped for a whole trial or over part of one.
 
 Manual labels carry mistakes, and a model trained on them learns them. Every trial is checked
-against the others: the rigid pairs are learned from all the trials (`geometry.learn`: medians
-over trials, so one trial's mistake cannot hide a pair), and each trial's distances between rigid
-partners are compared with what the other trials say (leave one trial out): the median distances
-in the subject's other trials, or, for a subject with no other trial, the other subjects'
-distances scaled to this one. Two labels are reported as swapped over the frames in which their
-distances to their partners break those and fit them again when the two are exchanged: a
-whole-trial swap shows as the trial's distances matching the other label's in the subject's
-other trials, a swap over part of a trial as distance breaks that exchanging the two mends.
+against the others. The rigid pairs are learned from all the trials (`geometry.learn`: medians
+over trials, so one trial's mistake cannot hide a pair); each trial's distances between rigid
+partners are then compared with what the other trials say, the trial left out: the median
+distances in the subject's other trials (cross-trial consistency), confirmed by the other trials'
+distances scaled to this subject (the segment geometry), which alone judge a subject's only trial.
+Two labels are reported as swapped over the frames in which exchanging them mends the distances
+of both to their partners: a whole-trial swap shows as the trial's distances matching the other
+label's in the subject's other trials, a swap over part of a trial as distance breaks that the
+exchange mends. Swaps found are undone in the references and every trial is audited again.
 """
 from __future__ import annotations
 
@@ -23,10 +24,11 @@ from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn
 from autolabel.intervals import runs
 from autolabel.trial import Trial
 
-SUSPECT = 2.0  # mean squared z-score of a label's distances to its partners that makes it a suspect
-GAIN = 1.5  # ... of the checks of two labels, over frames, that exchanging them must lower by more than this,
+# Misfits are mean squared z-scores of distances to rigid partners (clipped, see geometry.CLIP).
+SUSPECT = 2.0  # a label misfit above this in a frame is a suspect there
+GAIN = 1.5  # exchanging two labels must lower the misfit of their checks by more than this,
 CONTRAST = 2.5  # ... to at most 1 / CONTRAST of the misfit as labelled,
-GOOD = 1.5  # ... and to at most this or FLOOR times what their checks cost in the rest of the trial
+GOOD = 1.5  # ... and to at most GOOD, or FLOOR times the misfit of their checks in the rest of the trial
 FLOOR = 1.5
 MARGIN = 1.0  # a frame is against the exchange when it raises the misfit by more than this
 MIN_FRAMES = 5  # the fewest frames a reported swap covers
@@ -152,11 +154,12 @@ def _misfits(points: np.ndarray, reference: Reference, rows: np.ndarray, order: 
     """Clipped squared z-scores `[F, len(rows), K]` of the rows' distances to their partners (NaN:
     none, or not judged); `order[m]` is the point that label m stands for (default: its own)."""
     at = np.arange(points.shape[1]) if order is None else order
-    return _misfit_kernel(points, at, rows, reference.partners, reference.distance, reference.tolerance, CLIP)
+    return np.minimum(_squared_z(points, at, rows, reference.partners, reference.distance, reference.tolerance),
+                      CLIP)
 
 
 @njit(cache=True)
-def _misfit_kernel(points, at, rows, partners, distance, tolerance, clip):  # pragma: no cover - compiled
+def _squared_z(points, at, rows, partners, distance, tolerance):  # pragma: no cover - compiled
     out = np.full((points.shape[0], len(rows), partners.shape[1]), np.nan)
     for f in range(points.shape[0]):
         for i in range(len(rows)):
@@ -167,7 +170,7 @@ def _misfit_kernel(points, at, rows, partners, distance, tolerance, clip):  # pr
                 if b >= 0:
                     q = points[f, at[b]]
                     d = np.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
-                    out[f, i, k] = min(((d - distance[m, k]) / tolerance[m, k]) ** 2, clip)
+                    out[f, i, k] = ((d - distance[m, k]) / tolerance[m, k]) ** 2
     return out
 
 
