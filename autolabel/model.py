@@ -352,8 +352,8 @@ class Labeller(TrainingParams):
                      heading=f"of {int(360 / HEADING_STEP)} headings tried, the one whose network labelling best keeps "
                              f"the training distances, then {HEADING_CORRECTIONS} corrections from the subject's mean shape",
                      sections=f"{len(seeds.sections)} between minima of the visible point count",
-                     seeds=f"the most complete frame of each section; {trusted} of {len(seeds.seeds)} as complete as "
-                           "the training frames")
+                     seeds=f"the middle of each section's longest run of its fullest frames; {trusted} of "
+                           f"{len(seeds.seeds)} as complete as the training frames")
 
     def _check_is_fitted(self) -> None:
         if not hasattr(self, "net_"):

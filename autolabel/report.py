@@ -1,7 +1,7 @@
 """The labelling report: what `Labeller.label` found, as typed JSON-ready structures."""
 from __future__ import annotations
 
-from typing_extensions import TypedDict  # pydantic reads these as response models on Python 3.11
+from typing_extensions import NotRequired, TypedDict  # pydantic reads these as response models on Python 3.11
 
 
 class Section(TypedDict):
@@ -67,5 +67,5 @@ class Report(TypedDict):
     fragments: list[FragmentReport]
     unlabelled_fragments: int
     doubtful_frames: list[tuple[int, int]]
-    calibration: Calibration
-    found: Found
+    calibration: NotRequired[Calibration]  # NotRequired: reports stored before these were added lack them
+    found: NotRequired[Found]
