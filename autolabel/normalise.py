@@ -48,12 +48,13 @@ def _on_body(points, radius):  # pragma: no cover - compiled
             continue
         mean = np.zeros(3)
         for j in valid:
-            mean += points[t, j]
+            for k in range(3):
+                mean[k] += points[t, j, k]
         mean /= len(valid)
         near = True  # the common frame: every point near the plain centroid, nothing to gate
         for j in valid:
-            offset = points[t, j] - mean
-            if offset[0] ** 2 + offset[1] ** 2 + offset[2] ** 2 > limit:
+            x, y, z = points[t, j, 0] - mean[0], points[t, j, 1] - mean[1], points[t, j, 2] - mean[2]
+            if x**2 + y**2 + z**2 > limit:
                 near = False
                 break
         if near:

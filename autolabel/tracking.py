@@ -164,13 +164,16 @@ def _link(points, estimates, gate, guess_gate, margin, axis, order):  # pragma: 
             if fragment[t, j] < 0:
                 fragment[t, j] = next_id
                 next_id += 1
-        for j in range(n_slots):
+        for j in range(n_slots):  # component by component: no temporary arrays in the frame loop
             if np.isnan(points[t, j, 0]):
                 predicted[j] = np.nan
             elif new_moving[j]:
-                predicted[j] = 2 * points[t, j] - points[t - 1, source_of[j]]
+                for k in range(3):
+                    predicted[j, k] = 2 * points[t, j, k] - points[t - 1, source_of[j], k]
             elif t + 1 < n_frames:
-                predicted[j] = points[t, j] + _estimate_motion(points[t, j], estimates[t], estimates[t + 1])
+                m = _nearest(points[t, j], estimates[t])  # the estimate's motion to the next frame
+                for k in range(3):
+                    predicted[j, k] = points[t, j, k] + (estimates[t + 1, m, k] - estimates[t, m, k])
         moving[:] = new_moving
         rows[:] = order[t]  # nearly the order of the next frame's predictions
     return fragment
@@ -252,14 +255,14 @@ def _join_backwards(points, fragment, gate, margin):  # pragma: no cover - compi
 
 
 @njit(cache=True)
-def _estimate_motion(point, now, after):  # pragma: no cover - compiled
-    """The displacement to the next frame of the estimate nearest to `point`."""
+def _nearest(point, estimates):  # pragma: no cover - compiled
+    """The index of the estimate nearest to `point` (the first of equals)."""
     nearest, best = 0, np.inf
-    for m in range(len(now)):
-        d = _squared(point, now[m])
+    for m in range(len(estimates)):
+        d = _squared(point, estimates[m])
         if d < best:
             nearest, best = m, d
-    return after[nearest] - now[nearest]
+    return nearest
 
 
 @njit(cache=True)
@@ -297,21 +300,26 @@ def _fragment_costs(points, fragment, estimates, reach, among):  # pragma: no co
     total = np.zeros((n_fragments, n_markers))  # less than 1 per frame: what the frame saves
     length = np.zeros(n_fragments)
     known = np.empty(n_markers, dtype=np.int64)
+    x, y, z = np.empty(n_markers), np.empty(n_markers), np.empty(n_markers)  # the known estimates
+    saved = np.empty(n_markers)
     scale = 1.0 / reach**2
     for t in range(points.shape[0]):
         n_known = 0
         for m in range(n_markers):
             if not np.isnan(estimates[t, m, 0]):
                 known[n_known] = m
+                x[n_known], y[n_known], z[n_known] = estimates[t, m, 0], estimates[t, m, 1], estimates[t, m, 2]
                 n_known += 1
         for j in range(points.shape[1]):
             f = fragment[t, j]
             if f < 0 or not among[f]:
                 continue
             length[f] += 1
+            px, py, pz = points[t, j, 0], points[t, j, 1], points[t, j, 2]
+            for k in range(n_known):  # as _squared and _clipped count it, in a loop that vectorises
+                saved[k] = 1.0 - min(((px - x[k]) ** 2 + (py - y[k]) ** 2 + (pz - z[k]) ** 2) * scale, 1.0)
             for k in range(n_known):
-                m = known[k]
-                total[f, m] += 1.0 - _clipped(_squared(points[t, j], estimates[t, m]) * scale)
+                total[f, known[k]] += saved[k]
     for f in range(n_fragments):
         for m in range(n_markers):
             total[f, m] = 1.0 - total[f, m] / max(length[f], 1.0) if length[f] > 0 else 0.0
