@@ -20,7 +20,7 @@ from sqlalchemy import select
 
 from autolabel import LabelOptions, Labeller, read_trial, trial_bytes
 from autolabel.audit import Finding, audit
-from autolabel.trial import Limits
+from autolabel.trial import Limits, Trial
 from autolabel.evaluation import by_subject, leave_one_subject_out
 from service.blobs import service as blobs
 from service.db import Database
@@ -30,6 +30,7 @@ from service.registry import service as registry
 from service.registry.models import ModelVersion
 from service.schedules import service as schedules
 from service.sessions.models import Capture, LabellingResult
+from service.sessions.service import latest_result
 from service.trials.models import TrainingTrial
 
 AXES = "xyz"
@@ -143,7 +144,7 @@ def train(context: JobContext) -> Save:
     artifact = io.BytesIO()
     model.save(artifact)
     dataset = [{"trial_id": row.id, "sha256": row.blob_sha256, "subject": row.subject,
-                "file_name": row.file_name, "capture_id": row.capture_id, "revision": row.revision,
+                "file_name": row.file_name, "kind": row.kind, "capture_id": row.capture_id, "revision": row.revision,
                 "findings": findings.get(row.id, [])} for row in rows]
 
     def save(session) -> dict[str, Any]:
@@ -168,10 +169,10 @@ CV_CAPTURES = {"heading": None, "occlusion_rate": 0.5, "ghost_rate": 0.5}
 
 def cross_validate(params: dict[str, Any], trials: list, progress: Callable[[float, str], None]) -> dict[str, Any]:
     """Leave one subject out (`autolabel.evaluation`, as `autolabel evaluate --loso` does): per
-    held-out subject, the worst one and overall."""
+    held-out subject, the worst one, overall, and per movement kind of the held-out trials."""
     scores = leave_one_subject_out(by_subject(trials), params, {"captures": CV_CAPTURES}, progress=progress)["captures"]
     return {"possible": True, "captures": CV_CAPTURES, "subjects": {row["subject"]: row for row in scores.rows},
-            "worst": scores.worst["subject"], "overall": scores.total}
+            "worst": scores.worst["subject"], "overall": scores.total, "kinds": scores.kinds}
 
 
 def _span(progress: Callable[[float, str], None], start: float, stop: float):
@@ -179,10 +180,48 @@ def _span(progress: Callable[[float, str], None], start: float, stop: float):
     return lambda fraction, message: progress(start + fraction * (stop - start), message)
 
 
+@dataclass(frozen=True)
+class StaticFile:
+    """The static trial of a capture's session: its file name and data, labelled already by
+    the model version of the job (`labelled`) or still to be labelled."""
+
+    name: str
+    data: bytes
+    labelled: bool
+
+
+def _session_static(session, capture: Capture, version: ModelVersion) -> StaticFile | None:
+    """The static trial of the capture's session (None: it has none, or the capture is it): the
+    latest revision of its labelling if the same model version made it, else its capture."""
+    static_id = capture.session.static_capture_id
+    if static_id is None or static_id == capture.id:
+        return None
+    static = session.get(Capture, static_id)
+    latest = latest_result(session, static)
+    if latest is not None and latest.model_version_id == version.id:
+        return StaticFile(static.file_name, blobs.read(session, latest.labelled_sha256), labelled=True)
+    return StaticFile(static.file_name, blobs.read(session, static.blob_sha256), labelled=False)
+
+
+def _calibration(model: Labeller, static: StaticFile, options: LabelOptions, context: JobContext,
+                 progress: Callable[[float, str], None]) -> Trial:
+    """The labelled static trial: read from its labelling, or labelled here (its own label job
+    stores its labelling)."""
+    if static.labelled:
+        return replace(read_trial("labelled.c3d", static.data, limits=context.limits), name=static.name)
+    trial = read_trial(static.name, static.data, limits=context.limits)
+    return model.label(trial, progress=lambda f, m: progress(f, f"static trial {static.name}: {m}"),
+                       options=options)[0]
+
+
 @handles("label")
 def label(context: JobContext) -> Save:
     """Label a capture: payload `capture_id`, `model_version_id` (default: the marker set's
-    production version when the job starts) and `options` (`autolabel.LabelOptions`' fields)."""
+    production version when the job starts) and `options` (`autolabel.LabelOptions`' fields).
+
+    A capture of a session that has a static trial is labelled with the static trial's labelling
+    as the subject's calibration: its latest revision if this model version made it, or else
+    the static trial labelled here first."""
     payload = context.payload
     with context.db.transaction() as session:
         capture = session.get(Capture, payload["capture_id"])
@@ -196,10 +235,17 @@ def label(context: JobContext) -> Save:
         if version is None or version.marker_set_id != marker_set_id:
             raise JobError(f"marker set {marker_set_id} has no such model: train one first")
         data = blobs.read(session, capture.blob_sha256)
+        static = _session_static(session, capture, version)
     model = _model(context.db, version.artifact_sha256)
     options = LabelOptions(**payload.get("options", {}))
+    progress = context.progress
+    calibration = None
+    if static is not None:
+        first = 0.0 if static.labelled else 0.3
+        calibration = _calibration(model, static, options, context, _span(progress, 0, first))
+        progress = _span(progress, first, 1)
     capture_trial = read_trial(capture.file_name, data, limits=context.limits)
-    labelled, report = model.label(capture_trial, progress=context.progress, options=options)
+    labelled, report = model.label(capture_trial, progress=progress, options=options, static=calibration)
     output = trial_bytes(labelled, "c3d")
 
     def save(session) -> dict[str, Any]:

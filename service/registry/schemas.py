@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import dataclasses
 import typing
+from collections import Counter
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import BaseModel, ConfigDict, Field, computed_field, create_model
 
 from autolabel.params import TrainingParams
 from service.revisions.schemas import CorrectionsOut
@@ -69,6 +70,12 @@ class ModelVersionOut(Out):
     aliases: list[str] = Field(default_factory=list, description="aliases that point here")
     corrections: CorrectionsOut | None = Field(None, description="how much of its labelling people "
                                                "corrected (None: it has labelled nothing yet)")
+
+    @computed_field(description="the movement kinds of its training trials, with their number of "
+                                "trials: a kind left out is one the model never saw")
+    @property
+    def kinds(self) -> dict[str, int]:
+        return dict(sorted(Counter(entry.get("kind", "unknown") for entry in self.dataset).items()))
 
 
 class AliasMove(BaseModel):

@@ -25,9 +25,12 @@ class CaptureSession(Base):
     subject: Mapped[str | None] = mapped_column(String(200))
     date: Mapped[date | None]
     notes: Mapped[str] = mapped_column(Text, default="")
+    static_capture_id: Mapped[int | None] = mapped_column(ForeignKey("captures.id", use_alter=True))
+    """The capture that is the session's static (calibration) trial, if one is."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
-    captures: Mapped[list[Capture]] = relationship(back_populates="session", order_by="Capture.id")
+    captures: Mapped[list[Capture]] = relationship(back_populates="session", order_by="Capture.id",
+                                                   foreign_keys="Capture.session_id")
 
 
 class Capture(Base):
@@ -44,7 +47,7 @@ class Capture(Base):
     job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"), index=True)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
-    session: Mapped[CaptureSession] = relationship(back_populates="captures")
+    session: Mapped[CaptureSession] = relationship(back_populates="captures", foreign_keys=[session_id])
 
 
 def _next_number(context: DefaultExecutionContext) -> int:

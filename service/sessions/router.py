@@ -29,8 +29,9 @@ from service.schemas import Name, Page, Text
 from service.sessions.models import CaptureSession
 from service.jobs.models import Job
 from service.jobs.schemas import JobOut
-from service.sessions.schemas import CaptureOut, Relabel, SessionOut, SessionSummaryOut
-from service.sessions.service import add_capture, capture_out, label_capture, revision, session_out
+from service.sessions.schemas import CaptureOut, Relabel, SessionChange, SessionOut, SessionSummaryOut
+from service.sessions.service import (add_capture, capture_out, label_capture, revision, session_out,
+                                      set_static, static_index)
 from service.uploads import CaptureLimits, read_uploads
 
 router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422),
@@ -49,11 +50,16 @@ def upload_session(
     subject: Annotated[Name | None, Form()] = None,
     date: Annotated[dt.date | None, Form()] = None,
     notes: Annotated[Text, Form()] = "",
+    static: Annotated[Name | None, Form(
+        description="the file name of the session's static (calibration) trial, one of `files`: "
+                    "its labelling calibrates the subject for the other captures")] = None,
     when: Annotated[Literal["now", "nightly"], Query(
         description="`nightly`: leave the captures pending for the marker set's schedule")] = "now",
 ) -> SessionOut:
-    """Upload a session's captures; each gets a label job, unless `when=nightly`."""
+    """Upload a session's captures; each gets a label job (the static trial's first), unless
+    `when=nightly`."""
     uploads = read_uploads(files, limits)
+    static_at = static_index(uploads, static)
     if when == "now" and registry.resolve(session, marker_set.id, registry.PRODUCTION) is None:
         raise Problem(409, f"marker set {marker_set.name!r} has no production model yet: train one "
                            "first, or upload with ?when=nightly", kind="no-model")
@@ -61,8 +67,13 @@ def upload_session(
                                  date=date, notes=notes)
     session.add(lab_session)
     session.flush()
-    for upload in uploads:
-        add_capture(session, lab_session, upload, label=when == "now")
+    captures = [add_capture(session, lab_session, upload) for upload in uploads]
+    if static_at is not None:
+        lab_session.static_capture_id = captures[static_at].id
+        captures.insert(0, captures.pop(static_at))
+    if when == "now":
+        for capture in captures:
+            label_capture(session, capture)
     session.refresh(lab_session)
     return session_out(session, lab_session)
 
@@ -79,6 +90,15 @@ def list_sessions(key: Reader, marker_set: MarkerSetDep, session: DbSession,
 @router.get("/sessions/{session_id}", response_model=SessionOut)
 def get_session(key: Reader, lab_session: SessionDep, session: DbSession) -> SessionOut:
     """A session with its captures."""
+    return session_out(session, lab_session)
+
+
+@router.patch("/sessions/{session_id}", response_model=SessionOut)
+def change_session(key: Operator, lab_session: SessionDep, body: SessionChange,
+                   session: DbSession) -> SessionOut:
+    """Choose the session's static trial (or none). Captures labelled before keep their
+    labelling: relabel them to use the new calibration."""
+    set_static(session, lab_session, body.static_capture_id)
     return session_out(session, lab_session)
 
 

@@ -48,6 +48,8 @@ class CaptureOut(Out):
     result: ResultOut | None
     revision: int | None = Field(description="the latest revision's number (None: not labelled)")
     review: ReviewOut | None
+    static: bool = Field(description="the session's static trial: its labelling calibrates the "
+                                      "subject for the session's other captures")
 
 
 class SessionSummaryOut(Out):
@@ -57,6 +59,8 @@ class SessionSummaryOut(Out):
     subject: str | None
     date: dt.date | None
     notes: str
+    static_capture_id: int | None = Field(description="the capture that is the session's static "
+                                                      "(calibration) trial, if one is")
     created_at: dt.datetime
 
 
@@ -64,6 +68,14 @@ class SessionOut(SessionSummaryOut):
     """A session with its captures and their label jobs."""
 
     captures: list[CaptureOut] = Field(default_factory=list)
+
+
+class SessionChange(BaseModel):
+    """Change a session: which of its captures is its static trial (null: none)."""
+
+    static_capture_id: int | None = Field(ge=1, le=2**31 - 1)
+
+    model_config = {"extra": "forbid", "json_schema_extra": {"examples": [{"static_capture_id": 12}]}}
 
 
 class Relabel(BaseModel):

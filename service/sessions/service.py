@@ -20,17 +20,39 @@ if TYPE_CHECKING:
     from service.uploads import Upload
 
 
-def add_capture(session: Session, lab_session: CaptureSession, upload: Upload, *,
-                label: bool) -> Capture:
-    """Store a capture (flushed) and, with `label`, enqueue its label job in the same
-    transaction; without, it stays pending for the marker set's schedule."""
+def add_capture(session: Session, lab_session: CaptureSession, upload: Upload) -> Capture:
+    """Store a capture (flushed), pending until a label job is enqueued (`label_capture`)."""
     capture = Capture(session_id=lab_session.id, blob_sha256=blobs.store(session, upload.file).sha256,
                       file_name=upload.name, frames=upload.frames, rate=upload.rate)
     session.add(capture)
     session.flush()
-    if label:
-        label_capture(session, capture)
     return capture
+
+
+def static_index(uploads: list[Upload], name: str | None) -> int | None:
+    """The index in `uploads` of the file named `name`, the session's static trial (None: no
+    name); a 422 problem naming the field and the files if it names none of them, or several."""
+    if name is None:
+        return None
+    matches = [i for i, upload in enumerate(uploads) if upload.name == name]
+    if len(matches) != 1:
+        names = ", ".join(repr(upload.name) for upload in uploads)
+        what = "none" if not matches else f"{len(matches)}"
+        raise Problem(422, f"static: {name!r} names {what} of the uploaded files ({names})",
+                      kind="invalid-request", errors=[{"field": "static", "value": name,
+                                                       "files": [u.name for u in uploads]}])
+    return matches[0]
+
+
+def set_static(session: Session, lab_session: CaptureSession, capture_id: int | None) -> None:
+    """Make capture `capture_id` the session's static trial (None: it has none; flushed); a 422
+    problem if the capture is not one of the session's."""
+    if capture_id is not None and capture_id not in {capture.id for capture in lab_session.captures}:
+        raise Problem(422, f"static_capture_id: capture {capture_id} is not a capture of session "
+                           f"{lab_session.id}", kind="invalid-request",
+                      errors=[{"field": "static_capture_id", "value": capture_id}])
+    lab_session.static_capture_id = capture_id
+    session.flush()
 
 
 def label_capture(session: Session, capture: Capture, model_version_id: int | None = None) -> Job:
@@ -114,7 +136,8 @@ def _capture_out(capture: Capture, job: Job | None, result: Row | None, review: 
                       state=state, job=JobOut.model_validate(job) if job else None,
                       result=ResultOut.model_validate(result) if result else None,
                       revision=result.number if result else None,
-                      review=review_out(review) if review else None)
+                      review=review_out(review) if review else None,
+                      static=capture.session.static_capture_id == capture.id)
 
 
 def session_out(session: Session, lab_session: CaptureSession) -> SessionOut:

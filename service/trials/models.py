@@ -5,9 +5,15 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import ForeignKey, String, UniqueConstraint
+from sqlalchemy.engine.default import DefaultExecutionContext
 from sqlalchemy.orm import Mapped, mapped_column
 
+from autolabel.kinds import movement_kind
 from service.db import Base, utcnow
+
+
+def _kind_of_file(context: DefaultExecutionContext) -> str:
+    return movement_kind(context.get_current_parameters()["file_name"])
 
 
 class TrainingTrial(Base):
@@ -25,6 +31,9 @@ class TrainingTrial(Base):
     """The marker labels found in the file."""
     frames: Mapped[int]
     rate: Mapped[float]
+    kind: Mapped[str] = mapped_column(String(40), default=_kind_of_file,
+                                      server_default="unknown")
+    """The movement kind (`autolabel.kinds.movement_kind`; default: from the file name)."""
     capture_id: Mapped[int | None] = mapped_column(ForeignKey("captures.id"), index=True)
     """The capture this trial was promoted from (None: uploaded)."""
     revision: Mapped[int | None]

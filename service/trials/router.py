@@ -12,7 +12,7 @@ from service.pagination import paginate
 from service.schemas import Page
 from service.trials.models import TrainingTrial
 from service.trials.schemas import TrialOut
-from service.trials.service import add_trial, missing_labels
+from service.trials.service import KINDS, add_trial, missing_labels
 from service.uploads import CaptureLimits, read_uploads
 
 router = APIRouter(prefix="/marker-sets/{marker_set_id}/trials", tags=["training trials"],
@@ -29,12 +29,24 @@ def upload_trials(
     subjects: Annotated[list[str] | None, Form(
         description="one subject name per file, in order (empty: the file's SUBJECTS:NAMES, "
                     "or else the file name)")] = None,
+    kinds: Annotated[list[str] | None, Form(
+        description=f"one movement kind per file, in order, of {', '.join(KINDS)} (empty: from "
+                    "the file name, as `autolabel.kinds.movement_kind`)")] = None,
 ):
     """Upload labelled trials; all are stored or, if any is unusable, none (422)."""
-    subjects = subjects or []
-    if len(subjects) > len(files):
-        raise Problem(422, f"{len(subjects)} subjects for {len(files)} files", kind="invalid-request")
+    subjects, kinds = subjects or [], kinds or []
+    for field, values in (("subjects", subjects), ("kinds", kinds)):
+        if len(values) > len(files):
+            raise Problem(422, f"{len(values)} {field} for {len(files)} files", kind="invalid-request")
     uploads = read_uploads(files, limits)
+    unknown = [(u.name, kind) for u, kind in zip(uploads, kinds) if kind.strip() and kind.strip() not in KINDS]
+    if unknown:
+        raise Problem(
+            422,
+            "; ".join(f"{name}: unknown movement kind {kind!r} (known: {', '.join(KINDS)})" for name, kind in unknown),
+            kind="invalid-request",
+            errors=[{"file": name, "field": "kinds", "value": kind} for name, kind in unknown],
+        )
     lacking = [(u.name, missing) for u in uploads if (missing := missing_labels(marker_set, u))]
     if lacking:
         raise Problem(
@@ -46,7 +58,8 @@ def upload_trials(
         )
     names = [s.replace("\x00", "").strip()[:200] or None for s in subjects]
     names += [None] * (len(uploads) - len(names))
-    return [add_trial(session, marker_set, u, name) for u, name in zip(uploads, names)]
+    given = [kind.strip() or None for kind in kinds] + [None] * (len(uploads) - len(kinds))
+    return [add_trial(session, marker_set, u, name, kind) for u, name, kind in zip(uploads, names, given)]
 
 
 @router.get("", response_model=Page[TrialOut])

@@ -18,6 +18,7 @@ class TrialOut(Out):
     sha256: str = Field(validation_alias="blob_sha256")
     frames: int
     rate: float
+    kind: str = Field(description="the movement kind (given at upload, or from the file name)")
     labels_found: list[str] = Field(validation_alias="labels")
     labels_missing: list[str] = Field(default_factory=list,
                                       description="labels of the marker set the file lacks")

@@ -9,12 +9,17 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from autolabel.kinds import KINDS as KIND_PATTERNS
 from service.blobs import service as blobs
 from service.markersets.models import MarkerSet
 from service.trials.models import TrainingTrial
 
 if TYPE_CHECKING:
     from service.uploads import Upload
+
+
+KINDS = (*(kind for kind, _ in KIND_PATTERNS), "unknown")
+"""The movement kinds a training trial may have."""
 
 
 def missing_labels(marker_set: MarkerSet, upload: Upload) -> list[str]:
@@ -24,11 +29,12 @@ def missing_labels(marker_set: MarkerSet, upload: Upload) -> list[str]:
 
 
 def add_trial(session: Session, marker_set: MarkerSet, upload: Upload,
-              subject: str | None) -> TrainingTrial:
+              subject: str | None, kind: str | None = None) -> TrainingTrial:
     """Store a trial (flushed); the same file again, even in a concurrent upload, gives the
     trial stored before.
 
-    The subject defaults to the file's SUBJECTS:NAMES, or else the file name.
+    The subject defaults to the file's SUBJECTS:NAMES, or else the file name; the movement
+    kind to the file name's (`TrainingTrial.kind`).
     """
     sha256 = blobs.store(session, upload.file).sha256
     stored = select(TrainingTrial).where(TrainingTrial.marker_set_id == marker_set.id,
@@ -43,6 +49,7 @@ def add_trial(session: Session, marker_set: MarkerSet, upload: Upload,
         labels=upload.labels,
         frames=upload.frames,
         rate=upload.rate,
+        kind=kind,
     )
     try:
         with session.begin_nested():
