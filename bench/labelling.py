@@ -8,11 +8,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import c3d
 import numpy as np
@@ -181,7 +183,8 @@ def throughput(model: Labeller) -> dict:
              for n in SWEEP}
     torch.set_num_threads(2)
     return {"frames": SWEEP[-1], "points": capture.points.shape[1], "c3d_parse_s": parse, "read_trial_s": ours, "file_frames": len(capture.points),
-            "fps": SWEEP[-1] / sweep[SWEEP[-1]], "process_s": whole, "keys_list_s": keys, "sweep": sweep}
+            "fps": SWEEP[-1] / sweep[SWEEP[-1]].wall, "fps_cpu": SWEEP[-1] / sweep[SWEEP[-1]].cpu,
+            "process_s": whole, "keys_list_s": keys, "sweep": sweep}
 
 
 SWEEP = (3_000, 10_000, 30_000)  # capture lengths (frames) of the in-process sweep; lab trials have 1-3k
@@ -199,10 +202,22 @@ def _autolabel(*args, env: dict | None = None) -> None:
     subprocess.run(command, check=True, capture_output=True, env={**os.environ, **(env or {})})
 
 
-def _timed(function, *args, **kwargs) -> float:
-    start = time.perf_counter()
+class Timing(NamedTuple):
+    """Seconds of one run: wall clock, and CPU of this process and of the children it waited for
+    (on a machine shared with other work the CPU time varies less)."""
+
+    wall: float
+    cpu: float
+
+
+def _timed(function, *args, **kwargs) -> Timing:
+    def cpu() -> float:
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return time.process_time() + children.ru_utime + children.ru_stime
+
+    start, start_cpu = time.perf_counter(), cpu()
     function(*args, **kwargs)
-    return time.perf_counter() - start
+    return Timing(time.perf_counter() - start, cpu() - start_cpu)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -241,17 +256,21 @@ def main(argv: list[str] | None = None) -> None:
         for name, config, condition, correct, wrong, missing in rows:
             print(f"{name:<60} {config:<15} {condition:<15} {correct:9.3%} {wrong:8.3%} {missing:8.3%}")
     print()
-    print(f"{'measure':<58} {'value':>12} {'target':>10}")
-    print(f"{'labelling throughput, 1 core, %d frames x %d points (frames/s)' % (speed['frames'], speed['points']):<58} {speed['fps']:>12,.0f} {'>= 20,000':>10}")
-    for n, seconds in speed["sweep"].items():
-        target = "<= 0.15" if n == SWEEP[0] else ""
-        print(f"{f'  labelling in-process, {n:,} frames, best of 3 (s)':<58} {seconds:>12.3f} {target:>10}")
-    print(f"{'  c3d package: parse the whole file, %d frames (s)' % speed['file_frames']:<58} {speed['c3d_parse_s']:>12.2f}")
-    print(f"{'  read_trial: the same file (s)':<58} {speed['read_trial_s']:>12.2f}")
-    print(f"{'  autolabel label, whole process, the same file (s)':<58} {speed['process_s']:>12.2f}")
-    print(f"{'  autolabel label / c3d parse':<58} {speed['process_s'] / speed['c3d_parse_s']:>12.1f} {'<= 3':>10}")
-    print(f"{'autolabel keys list, whole process (s)':<58} {speed['keys_list_s']:>12.2f} {'< 0.5':>10}")
-    print(f"{'training time, %d trials, 2 cores (s)' % len(train):<58} {training:>12.1f} {'<= 60':>10}")
+    print(f"{'measure (wall-clock seconds, and CPU seconds beside)':<58} {'value':>12} {'CPU':>8} {'target':>10}")
+    print(f"{'labelling throughput, 1 core, %d frames x %d points (frames/s)' % (speed['frames'], speed['points']):<58} "
+          f"{speed['fps']:>12,.0f} {speed['fps_cpu']:>8,.0f} {'>= 20,000':>10}")
+    lines = [(f"  labelling in-process, {n:,} frames, best of 3 (s)", timing, "<= 0.15" if n == SWEEP[0] else "")
+            for n, timing in speed["sweep"].items()]
+    lines += [("  c3d package: parse the whole file, %d frames (s)" % speed["file_frames"], speed["c3d_parse_s"], ""),
+              ("  read_trial: the same file (s)", speed["read_trial_s"], ""),
+              ("  autolabel label, whole process, the same file (s)", speed["process_s"], "")]
+    for name, timing, target in lines:
+        print(f"{name:<58} {timing.wall:>12.3f} {timing.cpu:>8.3f} {target:>10}")
+    ratio = Timing(*(ours / parse for ours, parse in zip(speed["process_s"], speed["c3d_parse_s"])))
+    print(f"{'  autolabel label / c3d parse':<58} {ratio.wall:>12.1f} {ratio.cpu:>8.1f} {'<= 3':>10}")
+    print(f"{'autolabel keys list, whole process (s)':<58} {speed['keys_list_s'].wall:>12.2f} "
+          f"{speed['keys_list_s'].cpu:>8.2f} {'< 0.5':>10}")
+    print(f"{'training time, %d trials, 2 cores (s)' % len(train):<58} {training:>12.1f} {'':>8} {'<= 60':>10}")
 
 
 if __name__ == "__main__":
