@@ -150,9 +150,12 @@ STATIC_MISFIT = 2.5  # a static trial whose labelling breaks the training distan
 # A static pose is one pose: pairs across a joint or on skin sit up to 40 mm off their distance in
 # movement there, and flat tetrahedra turn. So a static trial calibrates only the pairs that keep
 # their distance within STATIC_STEADY (sd, mm) in training, cluster plates and bony segments, and
-# the tetrahedra whose handedness is at least STATIC_HANDED. (On three running trials of two
-# subjects, with all pairs and tetrahedra: 90 % right against 97 % without the static trial;
-# with these: 97.4-100 % right and 0.00-0.02 % wrong.)
+# the tetrahedra whose handedness is at least STATIC_HANDED, of markers that fit the training
+# distances (`_fits_prior`). (On a running trial, with all pairs and tetrahedra: 90 % right
+# against 97 % without the static trial. With these, on six harsh captures of three subjects:
+# the same or better with the static trial as the lab labelled it, 98.2 to 100 % on one; the
+# same, better, or on one subject 1.5-2 points worse, with the static trial as labelled by the
+# model, whose upper-arm plates were swapped in it: check a static trial before it calibrates.)
 STATIC_STEADY = 3.0
 STATIC_HANDED = 0.3
 
@@ -166,6 +169,7 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     if shape_misfit(geometry, tracks) > STATIC_MISFIT:
         return None
     partners = geometry.partners
+    fits, prior = _fits_prior(geometry, tracks)
     mutual = np.zeros((len(partners),) * 2, dtype=bool)
     rows = np.repeat(np.arange(len(partners)), partners.shape[1])
     mutual[rows[partners.ravel() >= 0], partners.ravel()[partners.ravel() >= 0]] = True
@@ -177,12 +181,28 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra never seen whole: all NaN
         median = np.nanmedian(volumes(tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)], tetrahedra), axis=0)
-    clear = np.abs(np.nan_to_num(median)) >= STATIC_HANDED
+    clear = (np.abs(np.nan_to_num(median)) >= STATIC_HANDED) & fits[tetrahedra].all(axis=1)
     own = calibrate(geometry, tracks)  # a static pose barely moves: its spread says little of a movement's
-    steady = ~np.isnan(own.distance) & (geometry.within <= STATIC_STEADY)
+    steady = ~np.isnan(own.distance) & (geometry.within <= STATIC_STEADY) & fits[:, None] & fits[np.maximum(partners, 0)]
+    steady &= np.abs(own.distance - prior.distance) <= 2 * prior.tolerance  # narrows the prior, never overrules it
     reference = Reference(partners, np.where(steady, own.distance, np.nan),
                           np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
     return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64))
+
+
+def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, Reference]:
+    """Which markers `[M]` of labelled trajectories keep the training subjects' distances (scaled
+    to this subject) to their partners: median clipped squared z-score at most GOOD; and those
+    distances. A marker labelled wrong in a static trial breaks them, and calibrates nothing."""
+    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
+    partners = np.maximum(geometry.partners, 0)
+    d = np.sqrt(((sample[:, :, None] - sample[:, partners]) ** 2).sum(axis=-1))  # [S, M, K]
+    d[:, geometry.partners < 0] = np.nan
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # markers never seen: all NaN
+        prior = geometry.prior(float(np.nanmedian(d / geometry.distance)))
+        z = np.nanmedian(np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP), axis=(0, 2))
+    return z <= GOOD, prior
 
 
 def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
@@ -309,7 +329,10 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     fit is the fragment's confidence.
 
     With the `subject`'s own calibration (from its static trial), its distances stand in for the
-    training subjects' and for those calibrated on this capture, and its handedness for theirs.
+    training subjects' where labels move, and its handedness for theirs. What finally unlabels a
+    fragment is the calibration on this capture's own frames: a static pose's distances, off by
+    up to 40 mm in movement for some pairs, unlabelled good fragments (on running, 5 % of one
+    trial's samples).
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
@@ -325,7 +348,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
                 state.move(int(f), -1)
             for f, m in zip(block, swapped):
                 state.move(int(f), int(m))
-    reference = _follow_calibration(state, geometry, plausible, subject)
+    reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
     for f in np.flatnonzero(state.labels >= 0):
@@ -398,16 +421,13 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
 
-def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
-                        subject: Calibration | None) -> Reference:
-    """Twice: calibrate the pairs to this subject (the `subject`'s calibration first, where it
-    has them), then, longest first, leave out every label that breaks them and give an
-    unlabelled fragment the one free label that fits it. Returns the calibration of the result."""
+def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:
+    """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
+    that breaks them and give an unlabelled fragment the one free label that fits it. Returns
+    the calibration of the result."""
     order = np.argsort(state.spans[:, 0] - state.spans[:, 1], kind="stable")
-    measured = lambda: calibrate(geometry, state.tracks) if subject is None else _preferring(  # noqa: E731
-        subject.reference, calibrate(geometry, state.tracks))
     for _ in range(2):
-        reference = measured()
+        reference = calibrate(geometry, state.tracks)
         own, judged = state.own_misfits(state.labels, reference)
         for f in order:
             if state.labels[f] >= 0:
@@ -417,7 +437,7 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
             best = _best_label(state, int(f), reference, plausible[f])
             if best is not None:
                 state.move(int(f), best)
-    return measured()
+    return calibrate(geometry, state.tracks)
 
 
 def _preferring(first: Reference, then: Reference) -> Reference:

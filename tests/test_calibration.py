@@ -61,7 +61,7 @@ def test_a_static_trial_calibrates_the_subject_and_the_report_says_so(model, run
         labelled, reports[name] = model.label(simulated.capture, static=given)
         scores[name] = score(labelled, simulated.truth, model.markers_, reports[name])
     assert reports["static"]["calibration"]["source"] == "static trial"
-    assert reports["static"]["calibration"]["file"] == "static.trc" and reports["static"]["calibration"]["pairs"] > 50
+    assert reports["static"]["calibration"]["file"] == "static.trc" and reports["static"]["calibration"]["pairs"] > 10
     assert reports["mislabelled"]["calibration"]["source"] == "own frames"
     assert "not used" in reports["mislabelled"]["calibration"]["note"]
     assert scores["mislabelled"] == scores["own"]
