@@ -36,11 +36,12 @@ export async function modelsPage(view, id) {
   view.append(h("h1", {}, `Models of ${set.name}`), h("p", {}, h("a", { href: `#/marker-sets/${id}` }, "Back to the marker set")));
   if (admin) view.append(h("label", { for: "reason" }, "Reason for a move"), reason);
   view.append(message, h("h2", {}, "Versions"),
-    table("Model versions, newest first", ["Version", "Created", "Aliases", "Trials", "Audit findings",
-      "Cross-validated accuracy", ""],
+    table("Model versions, newest first", ["Version", "Created", "Aliases", "Trials", "Movements trained on",
+      "Audit findings", "Cross-validated accuracy", ""],
     versions.items, (v) => [
         `v${v.version}${v.archived ? " (archived)" : ""}`, when(v.created_at), v.aliases.join(", "),
-        String(v.dataset.length), trainedOn(v.dataset),
+        String(v.dataset.length), Object.entries(v.kinds).map(([kind, n]) => `${kind} ${n}`).join(", ") || "none",
+        trainedOn(v.dataset),
         v.metrics.cross_validation?.possible ? percent(v.metrics.cross_validation.overall.correct)
           : h("span", { class: "muted" }, v.metrics.cross_validation?.reason || "none"),
         admin && !v.archived ? h("span", {}, promote(v.version, "production"), " ", promote(v.version, "candidate")) : "",
@@ -51,7 +52,10 @@ export async function modelsPage(view, id) {
     const keys = Object.keys(subjects[0]?.[1] || {});
     view.append(h("h3", {}, `v${v.version}: leave one subject out`),
       table(`v${v.version} per held-out subject`, ["Subject", ...keys], subjects,
-        ([subject, scores]) => [subject, ...keys.map((k) => percent(scores[k]))]));
+        ([subject, scores]) => [subject, ...keys.map((k) => percent(scores[k]))]),
+      table(`v${v.version} per movement kind of the held-out trials`, ["Movement", "Samples", "Right", "Wrong", "Missing"],
+        Object.entries(v.metrics.cross_validation.kinds || {}),
+        ([kind, s]) => [kind, String(s.samples), percent(s.correct), percent(s.wrong), percent(s.missing)]));
   }
 
   view.append(h("h2", {}, "Aliases"),
