@@ -30,6 +30,8 @@ GAIN = 1.5  # exchanging two labels must lower the misfit of their checks by mor
 CONTRAST = 2.5  # ... to at most 1 / CONTRAST of the misfit as labelled,
 GOOD = 1.5  # ... and to at most GOOD, or FLOOR times the misfit of their checks in the rest of the trial
 FLOOR = 1.5
+MIN_BREAK = 20.0  # mm: ... and their distances as labelled must be this far off somewhere (a pair that the
+# partners' distances hardly tell apart, such as two wrist markers, is not judged)
 MARGIN = 1.0  # a frame is against the exchange when it raises the misfit by more than this
 MIN_FRAMES = 5  # the fewest frames a reported swap covers
 MIN_CHECKS = 3  # distances a frame is judged on, at least
@@ -260,10 +262,10 @@ def _swapped_runs(points: np.ndarray, reference: Reference, a: int, b: int) -> l
         rest = np.r_[0:start, stop:len(count)]
         floor = lab[rest].sum() / count[rest].sum() if count[rest].sum() >= MIN_FRAMES * MIN_CHECKS else 0.0
         if (stop - start >= MIN_FRAMES and labelled - fixed > GAIN and fixed <= labelled / CONTRAST
-                and fixed <= max(GOOD, FLOOR * floor)):
+                and fixed <= max(GOOD, FLOOR * floor)
+                and (broken := _broken(points[start:stop], reference, a, b)) >= MIN_BREAK):
             out.append(Swap(a, b, int(start), int(stop), float(labelled), float(fixed), int(n),
-                            float(lab[start:stop].sum() - swp[start:stop].sum()),
-                            _broken(points[start:stop], reference, a, b)))
+                            float(lab[start:stop].sum() - swp[start:stop].sum()), broken))
     return out
 
 
