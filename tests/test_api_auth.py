@@ -22,6 +22,7 @@ ENDPOINTS = {
     ("GET", "/marker-sets/{marker_set_id}/sessions"): "reader",
     ("POST", "/marker-sets/{marker_set_id}/sessions"): "operator",
     ("GET", "/sessions/{session_id}"): "reader",
+    ("PATCH", "/sessions/{session_id}"): "operator",
     ("POST", "/sessions/{session_id}/relabel"): "operator",
     ("POST", "/captures/{capture_id}/relabel"): "operator",
     ("GET", "/captures/{capture_id}"): "reader",
