@@ -31,7 +31,7 @@ from service.jobs.models import Job
 from service.jobs.schemas import JobOut
 from service.sessions.schemas import CaptureOut, Relabel, SessionChange, SessionOut, SessionSummaryOut
 from service.sessions.service import (add_capture, capture_out, label_capture, revision, session_out,
-                                      set_static, static_index)
+                                      set_static, static_first, static_index)
 from service.uploads import CaptureLimits, read_uploads
 
 router = APIRouter(tags=["sessions and captures"], responses=problems(401, 403, 404, 422),
@@ -70,9 +70,8 @@ def upload_session(
     captures = [add_capture(session, lab_session, upload) for upload in uploads]
     if static_at is not None:
         lab_session.static_capture_id = captures[static_at].id
-        captures.insert(0, captures.pop(static_at))
     if when == "now":
-        for capture in captures:
+        for capture in static_first(lab_session, captures):
             label_capture(session, capture)
     session.refresh(lab_session)
     return session_out(session, lab_session)
@@ -133,9 +132,11 @@ def relabel_capture(key: Operator, capture: CaptureDep, body: Relabel, session: 
              responses=problems(409))
 def relabel_session(key: Operator, lab_session: SessionDep, body: Relabel,
                     session: DbSession) -> list[Job]:
-    """Label every capture of the session again, with the given version or the production one."""
+    """Label every capture of the session again, with the given version or the production one
+    (the static trial first)."""
     version_id = _version_to_pin(session, lab_session.marker_set_id, body.version)
-    return [label_capture(session, capture, version_id) for capture in lab_session.captures]
+    return [label_capture(session, capture, version_id)
+            for capture in static_first(lab_session, lab_session.captures)]
 
 
 RevisionNumber = Annotated[int | None, Query(alias="revision", ge=1, le=2**31 - 1,

@@ -44,6 +44,11 @@ def static_index(uploads: list[Upload], name: str | None) -> int | None:
     return matches[0]
 
 
+def static_first(lab_session: CaptureSession, captures: list[Capture]) -> list[Capture]:
+    """The captures with the session's static trial first: its labelling calibrates the others."""
+    return sorted(captures, key=lambda capture: capture.id != lab_session.static_capture_id)
+
+
 def set_static(session: Session, lab_session: CaptureSession, capture_id: int | None) -> None:
     """Make capture `capture_id` the session's static trial (None: it has none; flushed); a 422
     problem if the capture is not one of the session's."""
