@@ -95,7 +95,11 @@ def rigid_predictions(points: np.ndarray, wanted: np.ndarray, ranking: np.ndarra
 def carried(points: np.ndarray, m: int, ranking: np.ndarray, start: int, stop: int) -> np.ndarray | None:
     """Marker `m` over the gap `[start, stop)` carried by three donors seen throughout, or None."""
     donors = donors_for(points, ranking[m], start, stop)
-    return rigid_fill(points[:, m], points[:, donors], start, stop) if len(donors) == 3 else None
+    if len(donors) < 3:
+        return None
+    first = max(0, start - 1)  # the gap and the frame on each side are all that rigid_fill reads
+    near = points[first : stop + 1]
+    return rigid_fill(near[:, m], near[:, donors], start - first, stop - first)
 
 
 def regressed(points: np.ndarray, m: int, ranking: np.ndarray, start: int, stop: int) -> np.ndarray | None:
