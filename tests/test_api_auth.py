@@ -19,6 +19,9 @@ ENDPOINTS = {
     ("POST", "/marker-sets/{marker_set_id}/aliases/{alias}"): "admin",
     ("POST", "/marker-sets/{marker_set_id}/aliases/{alias}/rollback"): "admin",
     ("GET", "/marker-sets/{marker_set_id}/alias-events"): "reader",
+    ("POST", "/marker-sets/{marker_set_id}/audit"): "operator",
+    ("GET", "/marker-sets/{marker_set_id}/findings"): "reader",
+    ("POST", "/marker-sets/{marker_set_id}/findings/{finding_id}/dismiss"): "operator",
     ("GET", "/marker-sets/{marker_set_id}/sessions"): "reader",
     ("POST", "/marker-sets/{marker_set_id}/sessions"): "operator",
     ("GET", "/sessions/{session_id}"): "reader",
@@ -64,7 +67,7 @@ def test_each_role_on_each_endpoint(api):
     for (method, path), needed in ENDPOINTS.items():
         url = path.format(marker_set_id=MISSING, session_id=MISSING, capture_id=MISSING,
                           job_id=MISSING, key_id=MISSING, version=MISSING, alias="production",
-                          schedule_id=MISSING, number=MISSING)
+                          schedule_id=MISSING, number=MISSING, finding_id=MISSING)
         for role, client in clients.items():
             status = client.request(method, url).status_code
             if role is None:
