@@ -6,7 +6,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from autolabel.kinds import movement_kind
+from autolabel.kinds import kind_of, movement_kind
 from autolabel.simulate import evaluate, overall
 from autolabel.trial import Trial
 
@@ -19,7 +19,7 @@ class Loso:
     """The scores of one capture condition: `rows`, one per held-out subject (an `overall` of its
     trials, with `subject`, `trained_on` and `training_frames`), the `worst` of them (least right,
     then most wrong), `total`, over all held-out samples, and `kinds`, the total per movement
-    kind of the held-out trials (`movement_kind`)."""
+    kind of the held-out trials (`kind_of`)."""
 
     rows: list[dict]
     worst: dict
@@ -89,32 +89,32 @@ def leave_one_subject_out(groups: dict[str, list[Trial]], params: dict, conditio
     if len(subjects) < 2:
         raise ValueError(f"leave one subject out needs two subjects or more, got {subjects}")
     rows: dict[str, list[dict]] = {name: [] for name in conditions}
-    trials: dict[str, list[dict]] = {name: [] for name in conditions}
+    trials: dict[str, list[tuple[str, dict]]] = {name: [] for name in conditions}
     for i, subject in enumerate(subjects):
         others = training_subjects(subjects, subject, at_most)
         step = (lambda f, m, i=i, s=subject: progress((i + f) / len(subjects), f"without {s}: {m}")) if progress else None
         model = Labeller(**params).fit([t for s in others for t in groups[s]
-                                        if train_kinds is None or movement_kind(t.name) in train_kinds], progress=step)
+                                        if train_kinds is None or kind_of(t) in train_kinds], progress=step)
         for name, options in conditions.items():
             options = dict(options)
             kinds, with_static = options.pop("kinds", None), options.pop("with_static", False)
-            tests = [t for t in groups[subject] if kinds is None or movement_kind(t.name) in kinds]
-            static = next((t for t in groups[subject] if movement_kind(t.name) == "static"), None)
+            tests = [t for t in groups[subject] if kinds is None or kind_of(t) in kinds]
+            static = next((t for t in groups[subject] if kind_of(t) == "static"), None)
             if with_static:
                 tests = [t for t in tests if t is not static]
             if with_static and static is None or not tests:
                 continue
             results = evaluate(model, tests, seed=seed, static=static if with_static else None, **options)
-            trials[name] += results
+            trials[name] += [(kind_of(t), result) for t, result in zip(tests, results)]
             rows[name].append({"subject": subject, **overall(results, subject), "trained_on": others,
                                "training_frames": model.metrics_["training_frames"]})
     return {name: Loso(r, min(r, key=lambda row: (row["correct"], -row["wrong"])), overall(r, "all subjects"),
                        _by_kind(trials[name])) for name, r in rows.items() if r}
 
 
-def _by_kind(results: list[dict]) -> dict[str, dict]:
+def _by_kind(results: list[tuple[str, dict]]) -> dict[str, dict]:
     """`overall` of per-trial scores, per movement kind of the trials."""
     kinds: dict[str, list[dict]] = {}
-    for result in results:
-        kinds.setdefault(movement_kind(result["trial"]), []).append(result)
+    for kind, result in results:
+        kinds.setdefault(kind, []).append(result)
     return {kind: overall(group, kind) for kind, group in sorted(kinds.items())}

@@ -3,6 +3,10 @@ from __future__ import annotations
 
 import fnmatch
 from pathlib import PurePath
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from autolabel.trial import Trial
 
 KINDS = (  # movement kinds, and the file-name patterns (lower case) that tell them
     ("static", ("*static*", "*_st.*", "*calib*")),
@@ -20,3 +24,8 @@ def movement_kind(file_name: str) -> str:
     """The movement kind of a trial, from its file name (`KINDS`), or `UNKNOWN`."""
     name = PurePath(file_name).name.lower()
     return next((kind for kind, patterns in KINDS if any(fnmatch.fnmatch(name, p) for p in patterns)), UNKNOWN)
+
+
+def kind_of(trial: Trial) -> str:
+    """The trial's movement kind: its own, else from its file name."""
+    return trial.kind or movement_kind(trial.name)

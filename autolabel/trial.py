@@ -79,6 +79,8 @@ class Trial:
     subject: str | None = None
     filled: np.ndarray | None = None
     source: bytes | None = field(default=None, repr=False)
+    kind: str | None = None
+    """The movement kind, where one was given (else `autolabel.kinds.kind_of` tells it from the name)."""
 
     @property
     def n_frames(self) -> int:

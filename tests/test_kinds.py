@@ -55,5 +55,5 @@ def test_a_version_lists_the_movement_kinds_it_was_trained_on(database_url, api,
     assert version["kinds"] == {"running": 2, "static": 2}, "and no squat: it never saw one"
     assert operator.get(f"/marker-sets/{ms['id']}/models").json()["items"][0]["kinds"] == version["kinds"]
     per_kind = version["metrics"]["cross_validation"]["kinds"]
-    assert {"running", "static"} <= set(per_kind)
+    assert set(per_kind) == {"running", "static"}, "s02_pose.trc is scored as the static trial it was uploaded as"
     assert all(0 <= scores["correct"] <= 1 and scores["samples"] > 0 for scores in per_kind.values())

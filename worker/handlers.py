@@ -84,7 +84,7 @@ def _training_trials(context: JobContext, trial_ids: list[int] | None) -> tuple[
             raise JobError(f"marker set {marker_set.id} has no trials {missing}")
         files = [(row, blobs.read(session, row.blob_sha256)) for row in rows]
     trials = [replace(read_trial(row.file_name, data, markers=marker_set.labels, limits=context.limits),
-                      subject=row.subject) for row, data in files]
+                      subject=row.subject, kind=row.kind) for row, data in files]
     return marker_set, list(rows), trials
 
 
