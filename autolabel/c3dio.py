@@ -244,7 +244,7 @@ class _BlockWriter(c3d.Writer):
         self.analog_group.set("RATE", "Analog samples per second", 4, "<f", rate)
 
     def _write_frames(self, handle):
-        handle.write(self._block.astype("<f4").tobytes())
+        handle.write(np.ascontiguousarray(self._block, "<f4").data)  # no copy of a float32 block
         self._pad_block(handle)
 
 
