@@ -13,6 +13,8 @@ exchange mends. Swaps found are undone in the references and every trial is audi
 """
 from __future__ import annotations
 
+import dataclasses
+
 import warnings
 from dataclasses import dataclass
 from typing import TypedDict
@@ -75,7 +77,7 @@ def audit(trials: list[Trial]) -> list[Finding]:
     if len(trials) < 2:
         return []
     markers = list(dict.fromkeys(label for trial in trials for label in trial.labels))
-    points = [_positions(trial, markers) for trial in trials]
+    points = [trial.positions(markers) for trial in trials]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs of markers that some trials lack
         geometry = learn(points)
@@ -98,6 +100,17 @@ def audit(trials: list[Trial]) -> list[Finding]:
             for i, trial in enumerate(trials) for swap in found[i]]
 
 
+def corrected(trial: Trial, findings: list[Finding]) -> Trial:
+    """The trial with the two labels of each of its findings exchanged over the finding's frames."""
+    points = trial.points.copy()
+    index = {label: i for i, label in enumerate(trial.labels)}
+    for finding in findings:
+        if finding["trial"] == trial.name:
+            a, b = (index[label] for label in finding["labels"])
+            points[finding["start"] : finding["stop"], [a, b]] = points[finding["start"] : finding["stop"], [b, a]]
+    return dataclasses.replace(trial, points=points)
+
+
 def _pairs(found: list[list[Swap]]) -> list[list[tuple[int, int, int, int]]]:
     return [[(s.a, s.b, s.start, s.stop) for s in swaps] for swaps in found]
 
@@ -108,16 +121,6 @@ def _exchange(points: np.ndarray, swaps: list[Swap]) -> np.ndarray:
     for s in swaps:
         points[s.start : s.stop, [s.a, s.b]] = points[s.start : s.stop, [s.b, s.a]]
     return points
-
-
-def _positions(trial: Trial, markers: list[str]) -> np.ndarray:
-    """The trial's positions `[F, len(markers), 3]`, NaN for markers it lacks."""
-    index = {label: i for i, label in enumerate(trial.labels)}
-    out = np.full((trial.n_frames, len(markers), 3), np.nan)
-    for j, marker in enumerate(markers):
-        if marker in index:
-            out[:, j] = trial.points[:, index[marker]]
-    return out
 
 
 def _distances(points: np.ndarray, partners: np.ndarray) -> np.ndarray:

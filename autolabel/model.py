@@ -91,7 +91,7 @@ class Labeller(TrainingParams):
         unseen = [m for m in markers if not any(m in trial.labels for trial in trials)]
         if unseen:
             raise TrialError(f"no training trial labels {', '.join(unseen)}")
-        tracks = [_marker_tracks(trial, markers) for trial in trials]  # a marker a trial lacks: hidden throughout
+        tracks = [trial.positions(markers) for trial in trials]  # a marker a trial lacks: hidden throughout
         torch.manual_seed(self.seed)
         shapes, boxes, reference, radii = [], [], None, []
         for trial, points in zip(trials, tracks):
@@ -307,7 +307,7 @@ class Labeller(TrainingParams):
                              options.near_reach, options.reject_cost)
         labelling = _check_unsure(fragments, labelling, ~sure, ranking, options.near_reach, options.reject_cost)
         # The network proposes; the subject's rigid geometry disposes.
-        subject = None if static is None else geometry.calibration(self.geometry_, _marker_tracks(static, self.markers_))
+        subject = None if static is None else geometry.calibration(self.geometry_, static.positions(self.markers_))
         decided = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost, subject)
         labelling = decided.floored(options.min_confidence)
         step(0.8, "filling gaps")
@@ -427,16 +427,6 @@ def _calibration_report(static: Trial | None, subject: geometry.Calibration | No
                            note="")
     note = "" if static is None else "the static trial's labels break the training distances: not used"
     return Calibration(source="own frames", file=None if static is None else static.name, pairs=None, note=note)
-
-
-def _marker_tracks(trial: Trial, markers: list[str]) -> np.ndarray:
-    """The trial's positions `[F, M, 3]` of `markers`, NaN for those it does not label."""
-    index = {label: i for i, label in enumerate(trial.labels)}
-    tracks = np.full((trial.n_frames, len(markers), 3), np.nan)
-    for m, name in enumerate(markers):
-        if name in index:
-            tracks[:, m] = trial.points[:, index[name]]
-    return tracks
 
 
 def _recheck(fragments: Fragments, labelling: Labelling, ranking: np.ndarray, doubtful: np.ndarray,

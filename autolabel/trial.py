@@ -93,3 +93,14 @@ class Trial:
         if missing:
             raise TrialError(f"{self.name}: lacks markers {', '.join(missing)}")
         return self.points[:, [index[m] for m in markers]]
+
+    def positions(self, markers: list[str]) -> np.ndarray:
+        """Positions `[frames, len(markers), 3]` of the named markers, NaN for those it lacks."""
+        import numpy as np
+
+        index = {label: i for i, label in enumerate(self.labels)}
+        out = np.full((self.n_frames, len(markers), 3), np.nan)
+        for j, marker in enumerate(markers):
+            if marker in index:
+                out[:, j] = self.points[:, index[marker]]
+        return out

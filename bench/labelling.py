@@ -22,6 +22,7 @@ import torch
 from scipy.interpolate import CubicSpline
 
 from autolabel import Labeller, Trial, read_trial, trial_bytes
+from autolabel.audit import audit, corrected
 from autolabel.evaluation import Loso, leave_one_subject_out, read_dataset
 from autolabel.simulate import PROFILES, evaluate, overall, simulate_capture
 
@@ -75,6 +76,7 @@ def accuracy_rows() -> list[tuple]:
 
 
 HARSH = {"profiles": "harsh"}
+AUDITED = "harsh, truth as audited"
 NO_REFLECTIONS = {"profiles": tuple(p for p in PROFILES if p != "reflections")}
 DATASETS = {
     # name: (folder, trial files, labels left out of the model, capture conditions)
@@ -104,7 +106,16 @@ def loso(name: str) -> tuple[list[str], dict[str, Loso]]:
         if "epoch" not in message or "epoch 1/" in message:
             print(f"  {name}: {fraction:4.0%} {message}", flush=True)
 
-    return markers, leave_one_subject_out(groups, {"markers": markers}, conditions, progress=progress)
+    scores = leave_one_subject_out(groups, {"markers": markers}, conditions, progress=progress)
+    named = {s: [dataclasses.replace(t, name=f"{s}/{Path(t.name).name}", subject=s) for t in group]
+             for s, group in groups.items()}
+    findings = audit([t for group in named.values() for t in group])
+    if findings:  # the ground truth's own errors, as `autolabel audit` finds them: the figures with them mended
+        print(f"  {name}: audit findings in the ground truth, mended for the audited row: " + "; ".join(
+            f"{f['trial']} {'/'.join(f['labels'])} frames {f['start']}-{f['stop']}" for f in findings))
+        mended = {s: [corrected(t, findings) for t in group] for s, group in named.items()}
+        scores |= leave_one_subject_out(mended, {"markers": markers}, {AUDITED: HARSH}, progress=progress)
+    return markers, scores
 
 
 def print_loso(results: dict[str, tuple[list[str], dict[str, Loso]]]) -> None:
@@ -136,6 +147,11 @@ def print_loso(results: dict[str, tuple[list[str], dict[str, Loso]]]) -> None:
         print(f"{name + ', harsh: review recall, all subjects':<66} {harsh.total['review_recall']:>9.1%} {'>= 95 %':>9}")
         print(f"{name + ', harsh: frames flagged, most of any subject':<66} "
               f"{max(r['flagged'] for r in harsh.rows):>9.1%} {'<= 5 %':>9}")
+        if AUDITED in conditions:
+            print(f"{name + ', harsh, truth as audited: worst subject right':<66} "
+                  f"{conditions[AUDITED].worst['correct']:>9.3%} {worst_right:>9}")
+            print(f"{name + ', harsh, truth as audited: worst subject wrong (most wrong)':<66} "
+                  f"{max(r['wrong'] for r in conditions[AUDITED].rows):>9.3%} {worst_wrong:>9}")
         if "harsh without reflections" in conditions:
             without = conditions["harsh without reflections"]
             lost = max(a["correct"] - b["correct"] for a, b in zip(without.rows, harsh.rows))
