@@ -106,11 +106,29 @@ def shape_misfit(geometry: Geometry, tracks: np.ndarray) -> float:
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
     """Normalised signed volumes `[F, T]` of tetrahedra `[T, 4]` (a, b, c, d) in `[F, M, 3]`:
     det(b - a, c - a, d - a) / (|b - a| |c - a| |d - a|), in [-1, 1]; NaN where one is missing."""
-    a, b, c, d = (points[:, tetrahedra[:, k]] for k in range(4))
-    u, v, w = b - a, c - a, d - a
-    det = np.einsum("ftk,ftk->ft", np.cross(u, v), w)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return det / (np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1) * np.linalg.norm(w, axis=-1))
+    return _volumes(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(tetrahedra, dtype=np.int64))
+
+
+@njit(cache=True, error_model="numpy")
+def _volumes(points, tetrahedra):  # pragma: no cover - compiled
+    """`volumes`, one tetrahedron at a time, with numpy's products and sums in numpy's order
+    (np.cross, einsum, np.linalg.norm), so that the values are the same to the bit."""
+    out = np.empty((points.shape[0], len(tetrahedra)))
+    e = np.empty((3, 3))  # the edges b - a, c - a, d - a
+    for f in range(points.shape[0]):
+        for t in range(len(tetrahedra)):
+            for i in range(3):
+                for k in range(3):
+                    e[i, k] = points[f, tetrahedra[t, i + 1], k] - points[f, tetrahedra[t, 0], k]
+            x = e[0, 1] * e[1, 2] - e[0, 2] * e[1, 1]
+            y = e[0, 2] * e[1, 0] - e[0, 0] * e[1, 2]
+            z = e[0, 0] * e[1, 1] - e[0, 1] * e[1, 0]
+            det = 0.0 + ((x * e[2, 0] + z * e[2, 2]) + y * e[2, 1])  # einsum's order: two lanes, then their sum
+            norms = 1.0
+            for i in range(3):
+                norms = norms * np.sqrt(e[i, 0] * e[i, 0] + e[i, 1] * e[i, 1] + e[i, 2] * e[i, 2])
+            out[f, t] = det / norms
+    return out
 
 
 def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -218,13 +236,36 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
-        median = np.nanmedian(d, axis=0)
-        spread = 1.4826 * np.nanmedian(np.abs(d - median), axis=0)
+        median = nanmedian(d)
+        spread = 1.4826 * nanmedian(np.abs(d - median))
     steady = spread <= 2 * geometry.within + 2.0
     usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
     calibrated = enough & steady & usual
     tolerance = np.maximum(np.maximum(1.5 * spread, geometry.within), 2.0) + 1.0
     return Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan))
+
+
+def nanmedian(values: np.ndarray) -> np.ndarray:
+    """np.nanmedian(values, axis=0), to the bit (the mean of the two middle values, or the
+    middle one), without its masked-array sort: NaN where a column holds no value."""
+    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), int(np.prod(values.shape[1:])))
+    return _nanmedian(flat).reshape(values.shape[1:])
+
+
+@njit(cache=True)
+def _nanmedian(values):  # pragma: no cover - compiled
+    out = np.full(values.shape[1], np.nan)
+    column = np.empty(values.shape[0])
+    for c in range(values.shape[1]):
+        n = 0
+        for s in range(values.shape[0]):
+            if not np.isnan(values[s, c]):
+                column[n] = values[s, c]
+                n += 1
+        if n:
+            ordered = np.sort(column[:n])
+            out[c] = (ordered[(n - 1) // 2] + ordered[n // 2]) / 2.0
+    return out
 
 
 class Labelled:
@@ -299,17 +340,10 @@ class Labelled:
         partners = partners[keep]
         if not len(partners):
             return 0.0, 0
-        others = self.tracks[frames][:, partners]  # [T, K, 3]
-        held = self.holder[frames][:, partners]
-        valid = ~np.isnan(others[..., 0]) & (held != f) & ~np.isnan(reference.tolerance[m, keep])
-        for other in ignore:
-            valid &= held != other
-        d = np.sqrt(((others - self.points[frames, slots][:, None]) ** 2).sum(axis=-1))
-        z = (d - reference.distance[m, keep]) / reference.tolerance[m, keep]
-        cost = np.minimum(z[valid] ** 2, CLIP)
-        if len(cost) < MIN_CHECKS:
-            return 0.0, 0
-        return float(cost.mean()), int(valid.any(axis=0).sum())
+        cost, judged = _misfit(self.points, self.tracks, self.holder, frames, slots, f, partners,
+                               reference.distance[m, keep], reference.tolerance[m, keep],
+                               np.array(ignore, dtype=np.int64), CLIP, MIN_CHECKS)
+        return float(cost), int(judged)
 
 
 BAD = 4.0  # mean squared z-score above which a fragment's label breaks the subject's geometry
@@ -498,6 +532,76 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
             out.append(block)
     return out
 
+
+@njit(cache=True)
+def _misfit(points, tracks, holder, frames, slots, f, partners, distance, tolerance, ignore, clip,
+            min_checks):  # pragma: no cover - compiled
+    """`Labelled.misfit`'s costs, in numpy's order: frame by frame, partner by partner, and their
+    mean as np.mean sums them (`_pairwise_sum`), so that the value is the same to the bit."""
+    cost = np.empty(len(frames) * len(partners))
+    seen = np.zeros(len(partners), dtype=np.bool_)
+    n = 0
+    for i in range(len(frames)):
+        t, j = frames[i], slots[i]
+        for k in range(len(partners)):
+            b = partners[k]
+            held = holder[t, b]
+            if np.isnan(tracks[t, b, 0]) or held == f or np.isnan(tolerance[k]):
+                continue
+            ignored = False
+            for other in ignore:
+                ignored = ignored or held == other
+            if ignored:
+                continue
+            x, y, z = tracks[t, b, 0] - points[t, j, 0], tracks[t, b, 1] - points[t, j, 1], tracks[t, b, 2] - points[t, j, 2]
+            score = (np.sqrt((x * x + y * y) + z * z) - distance[k]) / tolerance[k]
+            cost[n] = min(score * score, clip)
+            n += 1
+            seen[k] = True
+    if n < min_checks:
+        return 0.0, 0
+    return _pairwise_sum(cost, 0, n) / n, seen.sum()
+
+
+@njit(cache=True)
+def _pairwise_sum(values, start, n):  # pragma: no cover - compiled
+    """The sum of values[start : start + n] as numpy adds a float64 array: halves (multiples of 8)
+    down to blocks of at most 128, each summed in 8 lanes (`_block_sum`); left half + right half."""
+    starts, counts, combine = np.empty(256, np.int64), np.empty(256, np.int64), np.empty(256, np.bool_)
+    sums, n_sums = np.empty(256), 0
+    starts[0], counts[0], combine[0], n_tasks = start, n, False, 1
+    while n_tasks:
+        n_tasks -= 1
+        s, c = starts[n_tasks], counts[n_tasks]
+        if combine[n_tasks]:
+            sums[n_sums - 2] += sums[n_sums - 1]  # left + right
+            n_sums -= 1
+        elif c <= 128:
+            sums[n_sums] = _block_sum(values, s, c)
+            n_sums += 1
+        else:  # the left half first, then the right, then their sum
+            half = c // 2 - (c // 2) % 8
+            for s_, c_, combine_ in ((0, 0, True), (s + half, c - half, False), (s, half, False)):
+                starts[n_tasks], counts[n_tasks], combine[n_tasks] = s_, c_, combine_
+                n_tasks += 1
+    return sums[0]
+
+
+@njit(cache=True)
+def _block_sum(values, start, n):  # pragma: no cover - compiled
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += values[start + i]
+        return total
+    lanes = values[start : start + 8].copy()
+    for i in range(8, n - n % 8, 8):
+        for k in range(8):
+            lanes[k] += values[start + i + k]
+    total = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
+    for i in range(n - n % 8, n):
+        total += values[start + i]
+    return total
 
 @njit(cache=True)
 def _own_misfits(points, ids, frames, slots, labels, tracks, holder, partners, distance, tolerance, clip,
