@@ -153,7 +153,7 @@ def run(session: Session, schedule_id: int, fire_at: datetime, job_id: int) -> S
 def _selected(session: Session, schedule: Schedule, production_id: int) -> list[Capture]:
     """The captures a run labels: pending ones, or (relabel) those whose latest result was
     made by another version than production and whose label job is not still active."""
-    of_marker_set = (select(Capture).join(CaptureSession)
+    of_marker_set = (select(Capture).join(CaptureSession, Capture.session_id == CaptureSession.id)
                      .where(CaptureSession.marker_set_id == schedule.marker_set_id)
                      .order_by(Capture.id))
     if schedule.action == "label-pending":
