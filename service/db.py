@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 import uuid
 from collections.abc import Iterator
 from contextlib import AbstractContextManager, contextmanager
@@ -11,7 +12,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import JSON, CheckConstraint, DateTime, Engine, MetaData, create_engine, event, make_url, text
+from sqlalchemy import (JSON, CheckConstraint, DateTime, Engine, MetaData, create_engine, event, inspect, make_url,
+                        text)
 from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
@@ -287,22 +289,33 @@ def downgrade(url: str, revision: str) -> None:
 
 
 def current_revision(url: str) -> str | None:
-    """The migration revision the database at `url` is at (None when never migrated)."""
-    from alembic.runtime.migration import MigrationContext
-
+    """The migration revision the database at `url` is at (None when never migrated), read from
+    Alembic's own table without importing Alembic: every command checks it (`require_current`)."""
     engine = create_db_engine(url)
     try:
         with engine.connect() as connection:
-            return MigrationContext.configure(connection).get_current_revision()
+            if not inspect(connection).has_table("alembic_version"):
+                return None
+            return connection.execute(text("SELECT version_num FROM alembic_version")).scalar()
     finally:
         engine.dispose()
 
 
-def head_revision() -> str | None:
-    """The newest migration revision in `migrations/`."""
-    from alembic.script import ScriptDirectory
+_REVISION = re.compile(r"^(revision|down_revision)\s*=\s*['\"]?(\w+)", re.M)
 
-    return ScriptDirectory.from_config(alembic_config("")).get_current_head()
+
+def head_revision() -> str:
+    """The newest migration revision in `migrations/versions`: the one that no other revises,
+    read from the files as Alembic reads them (tests/test_db.py checks that it agrees)."""
+    revisions, revised = set(), set()
+    for path in (MIGRATIONS / "versions").glob("*.py"):
+        fields = dict(_REVISION.findall(path.read_text()))
+        revisions.add(fields["revision"])
+        revised.add(fields.get("down_revision"))
+    heads = revisions - revised
+    if len(heads) != 1:
+        raise RuntimeError(f"migrations/versions has {len(heads)} newest revisions: {sorted(heads)}")
+    return heads.pop()
 
 
 class NotMigrated(RuntimeError):

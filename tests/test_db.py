@@ -16,6 +16,7 @@ from service.db import (
     Database,
     NotMigrated,
     Timeouts,
+    alembic_config,
     current_revision,
     downgrade,
     head_revision,
@@ -37,6 +38,12 @@ def test_migrations_make_every_table(database_url):
     assert set(load_models().tables) <= tables
     assert current_revision(database_url) == head_revision()
     require_current(database_url)
+
+
+def test_the_newest_revision_is_alembic_s():
+    from alembic.script import ScriptDirectory
+
+    assert head_revision() == ScriptDirectory.from_config(alembic_config("")).get_current_head()
 
 
 def test_downgrade_and_upgrade_again(database_url):

@@ -121,7 +121,7 @@ def test_labelling_and_the_command_line_never_import_torch(small, tmp_path):
     assert _run("-c", console, "db", "upgrade", env=env).returncode == 0
     keys = _run("-X", "importtime", "-c", console, "keys", "list", env=env)
     assert keys.returncode == 0, keys.stderr[-2000:]
-    assert not {"torch", "numba", "scipy"} & _imported(keys.stderr)
+    assert not {"torch", "numba", "scipy", "numpy", "alembic"} & _imported(keys.stderr)
 
 
 @pytest.mark.parametrize("database_url", ["sqlite"], indirect=True)
