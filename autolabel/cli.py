@@ -72,7 +72,7 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
                             "train on at most 5 others, label the held-out one, for every subject in turn")
     which.add_argument("--glob", action="append", metavar="PATTERN",
                        help="with --loso, the trial files to take (repeatable; default: every .c3d and .trc "
-                            "file but static trials, named *static* or *_ST.*)")
+                            "file but static trials, named *static*, *_ST.* or *calib*)")
     capture = evaluate.add_argument_group("simulated captures")
     capture.add_argument("--profile", type=_profiles, default=(), metavar="NAMES",
                          help="capture profiles, comma-separated: harsh (all of them), short-ghosts, long-ghosts, "
