@@ -94,13 +94,21 @@ def learn(trials: list[np.ndarray]) -> Geometry:
 def shape_misfit(geometry: Geometry, tracks: np.ndarray) -> float:
     """How badly labelled trajectories `[F, M, 3]` break the training subjects' rigid distances,
     scaled to this subject's size: the mean clipped squared z-score over every pair and frame."""
+    fit = _prior_misfits(geometry, tracks)
+    return CLIP if fit is None else float(np.nanmean(fit[0]))
+
+
+def _prior_misfits(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, Reference] | None:
+    """Clipped squared z-scores `[F, M, K]` of labelled trajectories' distances to each marker's
+    partners, against the training subjects' distances scaled to this subject, and those
+    distances (None: no pair is measured)."""
     partners = np.maximum(geometry.partners, 0)
     d = np.sqrt(((tracks[:, :, None] - tracks[:, partners]) ** 2).sum(axis=-1))  # [F, M, K]
     d[:, geometry.partners < 0] = np.nan
     if np.isnan(d).all():
-        return CLIP
+        return None
     prior = geometry.prior(float(np.nanmedian(d / geometry.distance)))
-    return float(np.nanmean(np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP)))
+    return np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP), prior
 
 
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
@@ -212,15 +220,12 @@ def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, Ref
     """Which markers `[M]` of labelled trajectories keep the training subjects' distances (scaled
     to this subject) to their partners: median clipped squared z-score at most GOOD; and those
     distances. A marker labelled wrong in a static trial breaks them, and calibrates nothing."""
-    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
-    partners = np.maximum(geometry.partners, 0)
-    d = np.sqrt(((sample[:, :, None] - sample[:, partners]) ** 2).sum(axis=-1))  # [S, M, K]
-    d[:, geometry.partners < 0] = np.nan
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+    fit = _prior_misfits(geometry, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
+    if fit is None:
+        return np.zeros(len(geometry.partners), dtype=bool), geometry.prior()
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # markers never seen: all NaN
-        prior = geometry.prior(float(np.nanmedian(d / geometry.distance)))
-        z = np.nanmedian(np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP), axis=(0, 2))
-    return z <= GOOD, prior
+        return np.nanmedian(fit[0], axis=(0, 2)) <= GOOD, fit[1]
 
 
 def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
