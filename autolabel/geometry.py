@@ -29,6 +29,13 @@ FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahe
 VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
 CANDIDATES = 4  # labels a fragment is judged for: those the network finds nearest
 MOVE_FRAMES = 10  # fragments shorter than this are left to the calibrated check (ghosts, mostly)
+# An unlabelled fragment beside a label's holder for this share of the holder's frames contests
+# the label (`_contest`): ghosts live 0.1-0.5 s, beside fragments that mostly live longer.
+PERSISTENT = 0.5
+# ... and of the two, the one whose misfit is CLEAR times less wins. (On the shared trials as
+# recorded: R_TAM holding R_FAL 1.7 against R_FAL's 0.5, moved; RTH2 holding RTH1 2.2 against
+# RTH1's 2.2, left out; no true holder lost its label.)
+CLEAR = 2.0
 
 
 @dataclass(frozen=True)
@@ -361,11 +368,12 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
     the set lacks, such as a medial marker left on, gives back the label it took); two labels
-    that mirror a tetrahedron of known handedness are swapped back; then the pairs are
-    calibrated to this subject, and a fragment whose label breaks them takes the one free label
-    that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
-    cost within `reject`) are considered. Where the geometry can judge a labelled fragment, its
-    fit is the fragment's confidence.
+    that mirror a tetrahedron of known handedness are swapped back; a label that a persistent
+    unlabelled point contests goes to whichever of the two keeps the distances clearly better,
+    or to neither (`_contest`); then the pairs are calibrated to this subject, and a fragment
+    whose label breaks them takes the one free label that fits, or none. Only labels the network
+    finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
+    the geometry can judge a labelled fragment, its fit is the fragment's confidence.
 
     With the `subject`'s own calibration (from its static trial), its distances stand in for the
     training subjects' where labels move, and its handedness for theirs. What finally unlabels a
@@ -376,7 +384,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
     plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
-    _follow_prior(state, geometry, plausible, subject)
+    prior = _scaled_prior(state, geometry, subject)
+    _follow_prior(state, geometry, plausible, prior)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     for a, b in _handed_pairs(handed[0]):
@@ -387,6 +396,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
                 state.move(int(f), -1)
             for f, m in zip(block, swapped):
                 state.move(int(f), int(m))
+    _contest(state, plausible, prior)
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
@@ -398,18 +408,11 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     return Labelling(state.labels, confidence)
 
 
-def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
-                  subject: Calibration | None) -> None:
-    """Move labels where the training subjects' distances, scaled to this subject (or the
-    `subject`'s own, where calibrated), fit another fragment far better; the best move first,
-    since one that fits well may free the label another needs. A labelled fragment moves only
-    when its own label fits it poorly."""
+def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray], prior: Reference) -> None:
+    """Move labels where the `prior` distances (`_scaled_prior`) fit another fragment far
+    better; the best move first, since one that fits well may free the label another needs. A
+    labelled fragment moves only when its own label fits it poorly."""
     labels, span = state.labels, state.spans
-    own_subject = calibrate(geometry, state.tracks)
-    ratio = own_subject.distance / geometry.distance
-    prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
-    if subject is not None:
-        prior = _preferring(subject.reference, prior)
     fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
@@ -458,6 +461,47 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         fits = {key: value for key, value in fits.items() if not (key[1] in changed and near[key[0]])}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
+
+
+def _scaled_prior(state: Labelled, geometry: Geometry, subject: Calibration | None) -> Reference:
+    """The training subjects' distances scaled to this subject (its labelled pairs' median ratio
+    to them), or the `subject`'s own where calibrated."""
+    ratio = calibrate(geometry, state.tracks).distance / geometry.distance
+    prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
+    return prior if subject is None else _preferring(subject.reference, prior)
+
+
+def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> None:
+    """Settle the labels that an unlabelled fragment contests: one that the network finds
+    plausible for a label and that lives beside the label's holder for at least PERSISTENT of
+    the holder's frames (a marker the set lacks, left on all trial beside one it resembles).
+    Over their common frames, the `prior` distances decide: the rival takes the label when it
+    fits and the holder costs CLEAR times as much; the label is left out when neither fits,
+    the rival breaks no more than BAD and the holder is not CLEAR times better (wrong is worse
+    than missing). A calibration from this capture's own labels cannot judge: it learned the
+    distances of whichever point held the label. Judged on two partners or more: one distance
+    cannot tell two points of a segment apart (a toe from a fifth metatarsal head, by the heel)."""
+    labels, span = state.labels, state.spans
+    length = span[:, 1] - span[:, 0] + 1
+    rivals = np.flatnonzero((labels < 0) & (length >= MOVE_FRAMES))
+    for g in rivals[np.argsort(-length[rivals], kind="stable")].tolist():
+        for m in plausible[g].tolist():
+            holders = np.unique(state.holder[state.where(g)[0], m])
+            for f in holders[holders >= 0].tolist():
+                common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
+                if common[1] - common[0] < PERSISTENT * length[f]:
+                    continue
+                held, n_held = state.misfit(f, m, prior, (g,), common)
+                rival, n_rival = state.misfit(g, m, prior, (f,), common)
+                if min(n_held, n_rival) < 2:
+                    continue
+                if rival <= GOOD and held >= CLEAR * rival and state.free(g, m, f):
+                    state.move(f, -1)
+                    state.move(g, m)
+                elif held > GOOD and rival <= BAD and rival < CLEAR * held:
+                    state.move(f, -1)
+            if labels[g] >= 0:
+                break
 
 
 def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:

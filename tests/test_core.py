@@ -235,3 +235,39 @@ def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, sp
                            .all(axis=1))[0])
         for f in range(len(span))
     ])
+
+
+
+@pytest.mark.parametrize("data_set, patterns, left_out, trial, extra, label, owner", [
+    # walking's medial malleolus took the lateral one's label: the distances give it back
+    ("schreiber2019-walking", ["*_C*.c3d"], ["L_FME", "R_FME", "L_TAM", "R_TAM"], "2014007_C5_04.c3d", "R_TAM",
+     "R_FAL", True),
+    # running's RTH2 took RTH1, whose two partners both points keep about as badly: neither holds it
+    ("hamner2013-running", ["Run_*.trc"], ["RTH2"], "Run_2.trc", "RTH2", "RTH1", False),
+])
+def test_a_marker_the_set_lacks_gives_back_the_label_it_took(data, data_set, patterns, left_out, trial, extra, label,
+                                                             owner):
+    """A point outside the marker set, beside a marker all trial, holds that marker's label (as
+    the network found it on these subjects), the marker itself none: the rigid distances of the
+    other subjects decide which of the two holds it, or that neither does."""
+    from autolabel import geometry
+    from autolabel.evaluation import read_dataset
+    from autolabel.tracking import Fragments, Labelling
+
+    groups = read_dataset(data / data_set, patterns)
+    subject = next(s for s, group in groups.items() if any(t.name.endswith(trial) for t in group))
+    test = next(t for t in groups[subject] if t.name.endswith(trial))
+    others = [t for s, group in groups.items() if s != subject for t in group]
+    markers = [m for m in test.labels if m not in left_out and all(m in t.labels for t in others + [test])]
+    points = np.ascontiguousarray(test.marker_points(markers + [extra]))
+    ids = np.broadcast_to(np.arange(len(markers) + 1), points.shape[:2]).copy()  # a fragment per point
+    m, n = markers.index(label), len(markers)
+    costs = np.ones((n + 1, n))
+    costs[np.arange(n), np.arange(n)] = 0.05
+    costs[[m, n], m] = 0.1  # the network finds both points plausible for the label
+    labels = np.append(np.arange(n), m)
+    labels[m] = -1
+    decided = geometry.decide(Fragments(points, ids, tracking.spans(ids)), Labelling(labels, np.ones(n + 1)), costs,
+                              geometry.learn([t.positions(markers) for t in others]), 0.8)
+    assert decided.labels[n] == -1 and decided.labels[m] == (m if owner else -1)
+    assert (np.delete(decided.labels, [m, n]) == np.delete(np.arange(n), m)).all()
