@@ -475,12 +475,13 @@ def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> 
     """Settle the labels that an unlabelled fragment contests: one that the network finds
     plausible for a label and that lives beside the label's holder for at least PERSISTENT of
     the holder's frames (a marker the set lacks, left on all trial beside one it resembles).
-    Over their common frames, the `prior` distances decide: the rival takes the label when it
-    fits and the holder costs CLEAR times as much; the label is left out when neither fits,
-    the rival breaks no more than BAD and the holder is not CLEAR times better (wrong is worse
-    than missing). A calibration from this capture's own labels cannot judge: it learned the
-    distances of whichever point held the label. Judged on two partners or more: one distance
-    cannot tell two points of a segment apart (a toe from a fifth metatarsal head, by the heel)."""
+    Over their common frames, the `prior` distances decide, where the holder does not fit: the
+    rival takes the label when it fits and the holder costs CLEAR times as much; the label is
+    left out when the rival does not fit either, breaks no more than BAD, and the holder is not
+    CLEAR times better (wrong is worse than missing). A calibration from this capture's own
+    labels cannot judge: it learned the distances of whichever point held the label. Judged on
+    two partners or more: one distance cannot tell two points of a segment apart (a toe from a
+    fifth metatarsal head, by the heel)."""
     labels, span = state.labels, state.spans
     length = span[:, 1] - span[:, 0] + 1
     rivals = np.flatnonzero((labels < 0) & (length >= MOVE_FRAMES))
@@ -493,12 +494,12 @@ def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> 
                     continue
                 held, n_held = state.misfit(f, m, prior, (g,), common)
                 rival, n_rival = state.misfit(g, m, prior, (f,), common)
-                if min(n_held, n_rival) < 2:
+                if held <= GOOD or min(n_held, n_rival) < 2:
                     continue
                 if rival <= GOOD and held >= CLEAR * rival and state.free(g, m, f):
                     state.move(f, -1)
                     state.move(g, m)
-                elif held > GOOD and rival <= BAD and rival < CLEAR * held:
+                elif rival <= BAD and rival < CLEAR * held:
                     state.move(f, -1)
             if labels[g] >= 0:
                 break
