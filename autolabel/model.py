@@ -10,9 +10,9 @@ import zipfile
 from typing import Callable, BinaryIO
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from autolabel import fill, geometry, tracking
+from autolabel.assignment import pair_frames
 from autolabel.intervals import pack, runs
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
@@ -261,12 +261,9 @@ class Labeller(TrainingParams):
         """The points `[F, M, 3]` paired one to one with the network's estimates under the body
         frame `turn`, frame by frame (optimal assignment): a labelling of the frames."""
         est = self._predict(centred, turn, *box(centred @ turn, self.box_quantile))
-        paired = np.full_like(est, np.nan)
-        distances = np.sqrt(fill.squared_distances(est, centred))  # [F, M, N]
-        for f in range(len(centred)):
-            valid = np.flatnonzero(~np.isnan(centred[f, :, 0]))
-            rows, cols = linear_sum_assignment(distances[f][:, valid])
-            paired[f, rows] = centred[f, valid[cols]]
+        slots = pair_frames(np.sqrt(fill.squared_distances(est, centred)))  # [F, M], -1: none
+        paired = centred[np.arange(len(centred))[:, None], np.maximum(slots, 0)]
+        paired[slots < 0] = np.nan
         return paired
 
     # ------------------------------------------------------------------------------ labelling

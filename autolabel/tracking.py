@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.optimize import linear_sum_assignment
 
+from autolabel.assignment import linear_sum_assignment
 from autolabel.fill import squared_distances
 from autolabel.intervals import runs
 from autolabel.normalise import centroids

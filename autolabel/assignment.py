@@ -1,0 +1,102 @@
+"""The optimal one-to-one assignment (linear sum assignment), compiled: the heading search solves
+one per frame for hundreds of frames, where a Python loop over scipy.optimize's costs more than
+the solving (and scipy.optimize's import a few hundredths of a second more)."""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the least total cost pairing of a finite cost matrix `[R, C]` (each row
+    or each column used once, whichever are fewer), rows ascending: the pairs, ties included,
+    that scipy.optimize.linear_sum_assignment gives."""
+    cost = np.asarray(cost, dtype=np.float64)
+    if not cost.size:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    if len(cost) <= cost.shape[1]:
+        return np.arange(len(cost)), _columns(np.ascontiguousarray(cost))
+    rows = _columns(np.ascontiguousarray(cost.T))  # the row of every column
+    order = np.argsort(rows)
+    return rows[order], order
+
+
+def pair_frames(distances: np.ndarray) -> np.ndarray:
+    """The point paired with every row (marker) of each frame's distances `[F, M, N]` by the least
+    total distance (-1: none; a point whose column is NaN is absent): `linear_sum_assignment`
+    frame by frame."""
+    return _pair_frames(np.ascontiguousarray(distances, dtype=np.float64))
+
+
+@njit(cache=True)
+def _pair_frames(distances):  # pragma: no cover - compiled
+    n_frames, n_rows, _ = distances.shape
+    out = np.full((n_frames, n_rows), -1)
+    for f in range(n_frames):
+        valid = np.flatnonzero(~np.isnan(distances[f, 0]))
+        if not len(valid):
+            continue
+        cost = distances[f][:, valid]
+        if n_rows <= len(valid):
+            out[f] = valid[_columns(cost)]
+        else:
+            out[f, _columns(np.ascontiguousarray(cost.T))] = valid
+    return out
+
+
+@njit(cache=True)
+def _columns(cost):  # pragma: no cover - compiled
+    """The column of every row of `cost` `[R, C]`, R <= C: shortest augmenting paths (Crouse 2016,
+    "On implementing 2D rectangular assignment algorithms"), one row at a time. Columns are
+    scanned from the last, and of equally short paths the first found that ends at a free column
+    wins, as in scipy, so that ties resolve alike (a constant matrix: the identity)."""
+    n_rows, n_cols = cost.shape
+    reduced = cost - cost.min()
+    u, v = np.zeros(n_rows), np.zeros(n_cols)  # the dual variables of rows and columns
+    col_of, row_of = np.full(n_rows, -1), np.full(n_cols, -1)
+    path = np.full(n_cols, -1)  # the row each column is reached from
+    shortest = np.empty(n_cols)
+    row_seen, col_seen = np.empty(n_rows, dtype=np.bool_), np.empty(n_cols, dtype=np.bool_)
+    remaining = np.empty(n_cols, dtype=np.int64)
+    for start in range(n_rows):
+        shortest[:] = np.inf
+        row_seen[:] = False
+        col_seen[:] = False
+        remaining[:] = np.arange(n_cols)[::-1]
+        n_remaining, i, low, sink = n_cols, start, 0.0, -1
+        while sink < 0:
+            row_seen[i] = True
+            lowest, index = np.inf, -1
+            for k in range(n_remaining):
+                j = remaining[k]
+                r = low + reduced[i, j] - u[i] - v[j]
+                if r < shortest[j]:
+                    path[j], shortest[j] = i, r
+                if shortest[j] < lowest or (shortest[j] == lowest and row_of[j] < 0):
+                    lowest, index = shortest[j], k
+            if lowest == np.inf:
+                raise ValueError("the cost matrix allows no assignment")
+            low = lowest
+            j = remaining[index]
+            if row_of[j] < 0:
+                sink = j
+            else:
+                i = row_of[j]
+            col_seen[j] = True
+            n_remaining -= 1
+            remaining[index] = remaining[n_remaining]
+        u[start] += low
+        for r in range(n_rows):
+            if row_seen[r] and r != start:
+                u[r] += low - shortest[col_of[r]]
+        for j in range(n_cols):
+            if col_seen[j]:
+                v[j] -= low - shortest[j]
+        j = sink
+        while True:  # the path's columns pass one row along
+            i = path[j]
+            row_of[j] = i
+            col_of[i], j = j, col_of[i]
+            if i == start:
+                break
+    return col_of

@@ -1,0 +1,53 @@
+"""The compiled assignment gives scipy's pairs, ties included (scipy stays a test dependency)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment as scipys
+
+from autolabel.assignment import linear_sum_assignment, pair_frames
+
+
+def _matrices(kind: str, rng: np.random.Generator):
+    for _ in range(500):
+        rows, cols = rng.integers(1, 12, 2)
+        if kind == "random":
+            yield rng.random((rows, cols)) * 100
+        elif kind == "small integers":  # many equal costs and equally good assignments
+            yield rng.integers(0, 3, (rows, cols)).astype(float)
+        elif kind == "padded":  # as assign_labels pads: a column per row at the rejection threshold
+            yield np.hstack([rng.random((rows, cols)), np.full((rows, rows), 0.5)])
+        else:  # all equal, some unreachable
+            cost = np.ones((rows, cols))
+            cost[rng.random((rows, cols)) < 0.3] = 1e9
+            yield cost
+
+
+@pytest.mark.parametrize("kind", ["random", "small integers", "padded", "constant"])
+def test_the_assignment_is_scipys_on_wide_tall_and_tied_matrices(kind):
+    for cost in _matrices(kind, np.random.default_rng(len(kind))):
+        rows, cols = linear_sum_assignment(cost)
+        want_rows, want_cols = scipys(cost)
+        assert np.array_equal(rows, want_rows) and np.array_equal(cols, want_cols), cost
+
+
+def test_a_constant_matrix_pairs_each_row_with_its_own_column():
+    rows, cols = linear_sum_assignment(np.zeros((3, 5)))
+    assert rows.tolist() == [0, 1, 2] and cols.tolist() == [0, 1, 2]
+
+
+def test_pairing_frames_skips_absent_points_and_leaves_unpaired_rows_at_minus_one():
+    rng = np.random.default_rng(3)
+    distances = rng.random((30, 6, 9))
+    distances[:10, :, 2:] = np.nan  # 2 points for 6 markers: 4 stay unpaired
+    distances[10:, :, [0, 4]] = np.nan
+    distances[5] = np.nan  # a frame without points
+    slots = pair_frames(distances)
+    for f, frame in enumerate(distances):
+        valid = np.flatnonzero(~np.isnan(frame[0]))
+        want = np.full(6, -1)
+        if len(valid):
+            rows, cols = scipys(frame[:, valid])
+            want[rows] = valid[cols]
+        assert slots[f].tolist() == want.tolist()
+    assert (slots[:10] >= 0).sum() == 2 * 9 and (slots[5] == -1).all()
