@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from autolabel.intervals import runs
 
@@ -39,7 +38,55 @@ def spline_fill(track: np.ndarray, start: int, stop: int, context: int = 10) -> 
     if not len(before) or not len(after) or len(before) + len(after) < 2:
         return None
     known = np.concatenate([before, after])
-    return CubicSpline(known, track[known], bc_type="natural")(np.arange(start, stop))
+    return natural_spline(known.astype(np.float64), track[known], np.arange(start, stop, dtype=np.float64))
+
+
+def natural_spline(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The natural cubic spline through `y` `[n, k]` at ascending `x` `[n]` (n >= 2), evaluated at
+    `at`: scipy's CubicSpline(x, y, bc_type="natural")(at) to the bit, in its order of operations,
+    without the import of scipy.interpolate (0.3 s of every labelling process)."""
+    dx = np.diff(x)
+    slope = np.diff(y, axis=0) / dx[:, None]
+    # the first derivatives solve a tridiagonal system: diagonal, super- and sub-diagonal
+    diagonal = [2 * dx[0], *(2 * (dx[:-1] + dx[1:])), 2 * dx[-1]]
+    upper, lower = [dx[0], *dx[:-1]], [*dx[1:], dx[-1]]
+    rows = np.concatenate([[3 * (y[1] - y[0])], 3 * (dx[1:, None] * slope[:-1] + dx[:-1, None] * slope[1:]),
+                           [3 * (y[-1] - y[-2])]])
+    s = _tridiagonal_solve(lower, diagonal, upper, rows)
+    t = (s[:-1] + s[1:] - 2 * slope) / dx[:, None]
+    coefficients = [t / dx[:, None], (slope - s[:-1]) / dx[:, None] - t, s[:-1], y[:-1]]  # of (at - x)^3 .. ^0
+    piece = np.clip(np.searchsorted(x, at, side="right") - 1, 0, len(x) - 2)
+    offset = (at - x[piece])[:, None]
+    value, power = 0.0, 1.0
+    for c in coefficients[::-1]:
+        value, power = value + c[piece] * power, power * offset
+    return value
+
+
+def _tridiagonal_solve(lower: list[float], diagonal: list[float], upper: list[float], rows: np.ndarray) -> np.ndarray:
+    """The solution `[n, k]` of the tridiagonal system with right-hand sides `rows` `[n, k]`:
+    Gaussian elimination with row interchanges where the sub-diagonal is the larger, as LAPACK's
+    dgtsv (which scipy's CubicSpline calls) does it."""
+    n, d, du, dl, b = len(diagonal), list(diagonal), list(upper), list(lower), rows.copy()
+    du2 = [0.0] * n  # the second super-diagonal, filled in by interchanges
+    for i in range(n - 1):
+        if abs(d[i]) >= abs(dl[i]):
+            fact = dl[i] / d[i]
+            d[i + 1] = d[i + 1] - fact * du[i]
+            b[i + 1] = b[i + 1] - fact * b[i]
+        else:
+            fact, d[i], temp = d[i] / dl[i], dl[i], d[i + 1]
+            d[i + 1] = du[i] - fact * temp
+            if i < n - 2:
+                du2[i] = du[i + 1]
+                du[i + 1] = -fact * du2[i]
+            du[i] = temp
+            b[i], b[i + 1] = b[i + 1], b[i] - fact * b[i + 1]
+    b[n - 1] = b[n - 1] / d[n - 1]
+    b[n - 2] = (b[n - 2] - du[n - 2] * b[n - 1]) / d[n - 2]
+    for i in range(n - 3, -1, -1):
+        b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
+    return b
 
 
 def fill_gaps(points: np.ndarray, max_frames: int, spline_frames: int,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from autolabel import LabelOptions, Labeller, TrialError, read_trial, tracking
-from autolabel.fill import carried, fill_gaps, rigid_donors, rigid_fill, spline_fill, spline_frames
+from autolabel.fill import carried, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
 from autolabel.simulate import score, simulate_capture
@@ -90,6 +90,22 @@ def test_spline_bridges_a_gap_and_refuses_to_extrapolate(running):
     hidden = track.copy()
     hidden[:10] = np.nan
     assert spline_fill(hidden, 0, 10) is None
+
+
+def test_the_natural_spline_is_scipys_to_the_bit():
+    """Knots as spline_fill picks them (up to 10 on each side of a gap, some missing), so that
+    the tridiagonal solve meets both of its branches (with and without row interchanges)."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        gap = int(rng.integers(1, 40))
+        before = np.sort(rng.choice(np.arange(10), int(rng.integers(1, 11)), replace=False))
+        after = np.sort(rng.choice(np.arange(10 + gap, 20 + gap), int(rng.integers(1, 11)), replace=False))
+        x = np.concatenate([before, after]).astype(float)
+        y = rng.normal(0, 500, (len(x), 3))
+        at = np.arange(10, 10 + gap, dtype=float)
+        assert np.array_equal(natural_spline(x, y, at), CubicSpline(x, y, bc_type="natural")(at))
 
 
 def test_rigid_fill_follows_the_donors(running):
