@@ -102,13 +102,21 @@ def _prior_misfits(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, 
     """Clipped squared z-scores `[F, M, K]` of labelled trajectories' distances to each marker's
     partners, against the training subjects' distances scaled to this subject, and those
     distances (None: no pair is measured)."""
-    partners = np.maximum(geometry.partners, 0)
-    d = np.sqrt(((tracks[:, :, None] - tracks[:, partners]) ** 2).sum(axis=-1))  # [F, M, K]
-    d[:, geometry.partners < 0] = np.nan
+    d = partner_distances(geometry.partners, tracks)
     if np.isnan(d).all():
         return None
     prior = geometry.prior(float(np.nanmedian(d / geometry.distance)))
     return np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP), prior
+
+
+def partner_distances(partners: np.ndarray, tracks: np.ndarray) -> np.ndarray:
+    """Distances `[F, M, K]` from every marker of trajectories `[F, M, 3]` to its partners `[M, K]`
+    (NaN: no partner), their squares summed per coordinate in the order numpy's sum over the
+    last axis adds them, without its `[F, M, K, 3]` temporary (a quarter of the time)."""
+    rows = np.maximum(partners, 0)
+    d = np.sqrt(sum((tracks[:, :, None, k] - tracks[:, rows, k]) ** 2 for k in range(3)))
+    d[:, partners < 0] = np.nan
+    return d
 
 
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
@@ -234,10 +242,7 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     A pair is calibrated when it is about as steady as in training and within the training
     subjects' range; the others are not judged on (NaN).
     """
-    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
-    partners = np.maximum(geometry.partners, 0)
-    d = np.sqrt(((sample[:, :, None] - sample[:, partners]) ** 2).sum(axis=-1))  # [S, M, K]
-    d[:, geometry.partners < 0] = np.nan
+    d = partner_distances(geometry.partners, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
@@ -268,8 +273,7 @@ def _nanmedian(values):  # pragma: no cover - compiled
                 column[n] = values[s, c]
                 n += 1
         if n:
-            ordered = np.sort(column[:n])
-            out[c] = (ordered[(n - 1) // 2] + ordered[n // 2]) / 2.0
+            out[c] = np.median(column[:n])  # numba's: selection, not a sort; (a + b) / 2 of the middle two
     return out
 
 
