@@ -21,22 +21,26 @@ def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rows[order], order
 
 
-def pair_frames(distances: np.ndarray) -> np.ndarray:
-    """The point paired with every row (marker) of each frame's distances `[F, M, N]` by the least
-    total distance (-1: none; a point whose column is NaN is absent): `linear_sum_assignment`
-    frame by frame."""
-    return _pair_frames(np.ascontiguousarray(distances, dtype=np.float64))
+def pair_frames(estimates: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The point paired with every estimate `[F, M, 3]` among the points `[F, N, 3]` of its frame
+    (NaN: absent) by the least total distance: `linear_sum_assignment` of every frame's distance
+    matrix; a slot per estimate `[F, M]`, -1 where there are fewer points than estimates."""
+    return _pair_frames(np.ascontiguousarray(estimates, dtype=np.float64), np.ascontiguousarray(points, dtype=np.float64))
 
 
 @njit(cache=True)
-def _pair_frames(distances):  # pragma: no cover - compiled
-    n_frames, n_rows, _ = distances.shape
+def _pair_frames(estimates, points):  # pragma: no cover - compiled
+    n_frames, n_rows, _ = estimates.shape
     out = np.full((n_frames, n_rows), -1)
     for f in range(n_frames):
-        valid = np.flatnonzero(~np.isnan(distances[f, 0]))
+        valid = np.flatnonzero(~np.isnan(points[f, :, 0]))
         if not len(valid):
             continue
-        cost = distances[f][:, valid]
+        cost = np.empty((n_rows, len(valid)))
+        for m in range(n_rows):
+            for k in range(len(valid)):
+                e, p = estimates[f, m], points[f, valid[k]]
+                cost[m, k] = np.sqrt((e[0] - p[0]) ** 2 + (e[1] - p[1]) ** 2 + (e[2] - p[2]) ** 2)
         if n_rows <= len(valid):
             out[f] = valid[_columns(cost)]
         else:

@@ -261,7 +261,7 @@ class Labeller(TrainingParams):
         """The points `[F, M, 3]` paired one to one with the network's estimates under the body
         frame `turn`, frame by frame (optimal assignment): a labelling of the frames."""
         est = self._predict(centred, turn, *box(centred @ turn, self.box_quantile))
-        slots = pair_frames(np.sqrt(fill.squared_distances(est, centred)))  # [F, M], -1: none
+        slots = pair_frames(est, centred)  # [F, M], -1: none
         paired = centred[np.arange(len(centred))[:, None], np.maximum(slots, 0)]
         paired[slots < 0] = np.nan
         return paired

@@ -36,18 +36,19 @@ def test_a_constant_matrix_pairs_each_row_with_its_own_column():
     assert rows.tolist() == [0, 1, 2] and cols.tolist() == [0, 1, 2]
 
 
-def test_pairing_frames_skips_absent_points_and_leaves_unpaired_rows_at_minus_one():
+def test_pairing_frames_skips_absent_points_and_leaves_unpaired_estimates_at_minus_one():
     rng = np.random.default_rng(3)
-    distances = rng.random((30, 6, 9))
-    distances[:10, :, 2:] = np.nan  # 2 points for 6 markers: 4 stay unpaired
-    distances[10:, :, [0, 4]] = np.nan
-    distances[5] = np.nan  # a frame without points
-    slots = pair_frames(distances)
-    for f, frame in enumerate(distances):
-        valid = np.flatnonzero(~np.isnan(frame[0]))
+    estimates, points = rng.normal(0, 100, (30, 6, 3)), rng.normal(0, 100, (30, 9, 3))
+    points[:10, 2:] = np.nan  # 2 points for 6 estimates: 4 stay unpaired
+    points[10:, [0, 4]] = np.nan
+    points[5] = np.nan  # a frame without points
+    slots = pair_frames(estimates, points)
+    for f in range(30):
+        valid = np.flatnonzero(~np.isnan(points[f, :, 0]))
         want = np.full(6, -1)
         if len(valid):
-            rows, cols = scipys(frame[:, valid])
+            distances = np.linalg.norm(estimates[f][:, None] - points[f][valid][None], axis=-1)
+            rows, cols = scipys(distances)
             want[rows] = valid[cols]
         assert slots[f].tolist() == want.tolist()
     assert (slots[:10] >= 0).sum() == 2 * 9 and (slots[5] == -1).all()
