@@ -11,11 +11,18 @@ def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of the least total cost pairing of a finite cost matrix `[R, C]` (each row
     or each column used once, whichever are fewer), rows ascending: the pairs, ties included,
     that scipy.optimize.linear_sum_assignment gives."""
-    cost = np.asarray(cost, dtype=np.float64)
+    cost = np.ascontiguousarray(cost, dtype=np.float64)
     if not cost.size:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    return _assignment(cost)
+
+
+@njit(cache=True)
+def _assignment(cost):  # pragma: no cover - compiled
+    # _columns is called from compiled code only: once, after edits to this file, a cached
+    # _columns that Python called too could not return its array (numba: "'descr' is NULL")
     if len(cost) <= cost.shape[1]:
-        return np.arange(len(cost)), _columns(np.ascontiguousarray(cost))
+        return np.arange(len(cost)), _columns(cost)
     rows = _columns(np.ascontiguousarray(cost.T))  # the row of every column
     order = np.argsort(rows)
     return rows[order], order
