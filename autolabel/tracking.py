@@ -358,15 +358,20 @@ def _trajectories(points, fragment, labels, n_markers):  # pragma: no cover - co
 
 
 def spans(fragment: np.ndarray) -> np.ndarray:
-    """First and last frame `[fragments, 2]` of every fragment."""
-    n_fragments = int(fragment.max()) + 1
-    frames = np.broadcast_to(np.arange(len(fragment))[:, None], fragment.shape)
-    valid = fragment >= 0
-    first = np.full(n_fragments, len(fragment))
-    last = np.full(n_fragments, -1)
-    np.minimum.at(first, fragment[valid], frames[valid])
-    np.maximum.at(last, fragment[valid], frames[valid])
-    return np.stack([first, last], axis=1)
+    """First and last frame `[fragments, 2]` of every fragment (of the slots' ids `[F, N]`, -1: none)."""
+    return _spans(np.ascontiguousarray(fragment, dtype=np.int64))
+
+
+@njit(cache=True)
+def _spans(fragment):  # pragma: no cover - compiled
+    out = np.empty((fragment.max() + 1, 2), dtype=np.int64)
+    out[:, 0], out[:, 1] = len(fragment), -1
+    for t in range(len(fragment)):
+        for f in fragment[t]:
+            if f >= 0:
+                out[f, 0] = min(out[f, 0], t)
+                out[f, 1] = t
+    return out
 
 
 def sections(counts: np.ndarray) -> list[tuple[int, int]]:
