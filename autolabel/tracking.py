@@ -457,9 +457,8 @@ def assign_labels(costs: np.ndarray, fragments: Fragments, seeds: list[np.ndarra
 def label_confidence(row: np.ndarray, m: int, threshold: float) -> float:
     """How clearly label `m` wins in the cost `row` (0-1): 1 - its cost / the next one's, that
     next cost taken at most `threshold`."""
-    others = np.delete(row, m)
-    runner_up = min(threshold, others.min()) if len(others) else threshold
-    return float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
+    runner_up = min(threshold, row[:m].min(initial=np.inf), row[m + 1 :].min(initial=np.inf))
+    return float(min(max(1 - row[m] / max(runner_up, 1e-9), 0.0), 1.0))
 
 
 # Swap repair (repair_swaps). Chosen by hand when it was written (commit 3064bcb), not tuned:
