@@ -479,30 +479,50 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
     labels are swapped when that costs less than `clear` times as much.
     """
     labels, span = labelling.labels.copy(), fragments.spans
-    tracks = fragments.trajectories(labelling, estimates.shape[1])
+    # marker by marker `[M, F, 3]`: a pair's costs read two markers' frames in a row
+    tracks = _by_marker(fragments.trajectories(labelling, estimates.shape[1]))
+    expected = _by_marker(np.ascontiguousarray(estimates, dtype=np.float64))
     sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
     spread = np.median(np.sqrt(squared_distances(sample, sample)), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
-        for block in overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
-            start, stop = span[block, 0].min(), span[block, 1].max() + 1
-            direct, swapped = _pair_costs(tracks, estimates, a, b, start, stop)
-            if swapped < clear * direct:
-                labels[block] = np.where(labels[block] == a, b, a)
-                tracks[start:stop, [a, b]] = tracks[start:stop, [b, a]]
+        blocks = overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
+        if not blocks:
+            continue
+        members, first = np.concatenate(blocks), np.cumsum([0] + [len(block) for block in blocks[:-1]])
+        starts = np.minimum.reduceat(span[members, 0], first)
+        stops = np.maximum.reduceat(span[members, 1], first) + 1
+        direct, swapped = _pair_costs(tracks[a], tracks[b], expected[a], expected[b], starts, stops)
+        for i in np.flatnonzero(swapped < clear * direct):  # blocks never share frames: each on its own
+            labels[blocks[i]] = np.where(labels[blocks[i]] == a, b, a)
+            tracks[[a, b], starts[i] : stops[i]] = tracks[[b, a], starts[i] : stops[i]]
     return Labelling(labels, labelling.confidence)
 
 
 @njit(cache=True)
-def _pair_costs(tracks, estimates, a, b, start, stop):  # pragma: no cover - compiled
-    """Squared misfit of markers a and b's relative position to their estimates', as labelled and swapped."""
-    direct, swapped = 0.0, 0.0
-    for t in range(start, stop):
-        for k in range(3):
-            relative = tracks[t, a, k] - tracks[t, b, k]  # NaN where either is missing
-            expected = estimates[t, a, k] - estimates[t, b, k]
-            if not np.isnan(relative):
-                direct += (relative - expected) ** 2
-                swapped += (relative + expected) ** 2
+def _by_marker(values):  # pragma: no cover - compiled
+    """`values` `[F, M, 3]` marker by marker, `[M, F, 3]`, read in order (a fifth of the time of
+    numpy's transposed copy, which reads it in the order it writes)."""
+    out = np.empty((values.shape[1], values.shape[0], 3))
+    for t in range(values.shape[0]):
+        for m in range(values.shape[1]):
+            for k in range(3):
+                out[m, t, k] = values[t, m, k]
+    return out
+
+
+@njit(cache=True)
+def _pair_costs(track_a, track_b, expected_a, expected_b, starts, stops):  # pragma: no cover - compiled
+    """Squared misfit of markers a and b's relative position `[F, 3]` to their estimates', as
+    labelled and swapped, over the frames of each block (`starts`, `stops`)."""
+    direct, swapped = np.zeros(len(starts)), np.zeros(len(starts))
+    for i in range(len(starts)):
+        for t in range(starts[i], stops[i]):
+            for k in range(3):
+                relative = track_a[t, k] - track_b[t, k]  # NaN where either is missing
+                offset = expected_a[t, k] - expected_b[t, k]
+                if not np.isnan(relative):
+                    direct[i] += (relative - offset) ** 2
+                    swapped[i] += (relative + offset) ** 2
     return direct, swapped
 
 
