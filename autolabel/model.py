@@ -486,14 +486,11 @@ def _far(labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach:
 
 def _unlabelled(fragments: Fragments, labelling: Labelling) -> np.ndarray:
     """The points of unlabelled fragments `[F, U, 3]`, packed into as few columns as never overlap."""
-    points, ids, span, labels = fragments.points, fragments.ids, fragments.spans, labelling.labels
+    span, unlabelled = fragments.spans, labelling.labels < 0
     column = np.full(len(span), -1)
-    column[labels < 0] = pack(span[labels < 0, 0], span[labels < 0, 1] + 1)
-    frames, slots = np.nonzero(ids >= 0)
-    keep = labels[ids[frames, slots]] < 0
-    extra = np.full((len(points), int(column.max()) + 1 if (column >= 0).any() else 0, 3), np.nan)
-    extra[frames[keep], column[ids[frames[keep], slots[keep]]]] = points[frames[keep], slots[keep]]
-    return extra
+    column[unlabelled] = pack(span[unlabelled, 0], span[unlabelled, 1] + 1)
+    # the trajectories of the unlabelled fragments, each labelled with its column
+    return fragments.trajectories(Labelling(column, labelling.confidence), int(column.max()) + 1)
 
 
 def _low_confidence(fragments: Fragments, labelling: Labelling, level: float) -> np.ndarray:
