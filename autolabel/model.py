@@ -245,7 +245,8 @@ class Labeller(TrainingParams):
             heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
         est = self._predict(centred, turn, *box(box_sample @ turn, self.box_quantile))
-        return est + centre[:, None], float(heading)
+        est += centre[:, None]  # in place: one capture-sized array fewer
+        return est, float(heading)
 
     def _heading_correction(self, centred: np.ndarray, turn: np.ndarray) -> float:
         """Angle that turns the body frame `turn` onto the training shape, after pairing points with estimates.
