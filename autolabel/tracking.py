@@ -500,7 +500,7 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
 
 @njit(cache=True)
 def _by_marker(values):  # pragma: no cover - compiled
-    """`values` `[F, M, 3]` marker by marker, `[M, F, 3]`, read in order (a fifth of the time of
+    """`values` `[F, M, 3]` marker by marker, `[M, F, 3]`, read in order (a third of the time of
     numpy's transposed copy, which reads it in the order it writes)."""
     out = np.empty((values.shape[1], values.shape[0], 3))
     for t in range(values.shape[0]):
