@@ -1,6 +1,6 @@
 """The optimal one-to-one assignment (linear sum assignment), compiled: the heading search solves
-one per frame for hundreds of frames, where a Python loop over scipy.optimize's costs more than
-the solving (and scipy.optimize's import a few hundredths of a second more)."""
+one per frame for some 840 frames, where a Python loop over scipy.optimize's costs about as much
+again as the solving, and labelling need not import scipy.optimize."""
 from __future__ import annotations
 
 import numpy as np
