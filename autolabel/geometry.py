@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from itertools import combinations
+from itertools import combinations, permutations
 
 import numpy as np
 from numba import njit
@@ -196,10 +196,7 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
         return None
     partners = geometry.partners
     fits, prior = _fits_prior(geometry, tracks)
-    mutual = np.zeros((len(partners),) * 2, dtype=bool)
-    rows = np.repeat(np.arange(len(partners)), partners.shape[1])
-    mutual[rows[partners.ravel() >= 0], partners.ravel()[partners.ravel() >= 0]] = True
-    mutual &= mutual.T
+    mutual = _partnered(partners) & _partnered(partners).T
     found = {tuple(sorted((m, int(b), int(c), int(d))))
              for m, row in enumerate(partners) for b, c, d in combinations(row[row >= 0], 3)
              if mutual[b, c] and mutual[b, d] and mutual[c, d]}
@@ -214,6 +211,14 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     reference = Reference(partners, np.where(steady, own.distance, np.nan),
                           np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
     return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64))
+
+
+def _partnered(partners: np.ndarray) -> np.ndarray:
+    """`[M, M]`: whether marker m has marker b among its `partners` `[M, K]`."""
+    out = np.zeros((len(partners),) * 2, dtype=bool)
+    rows = np.repeat(np.arange(len(partners)), partners.shape[1])
+    out[rows[partners.ravel() >= 0], partners.ravel()[partners.ravel() >= 0]] = True
+    return out
 
 
 def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, Reference]:
@@ -361,7 +366,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
     the set lacks, such as a medial marker left on, gives back the label it took); two labels
-    that mirror a tetrahedron of known handedness are swapped back; then the pairs are
+    that mirror a tetrahedron of known handedness are swapped back; the labels of two or three
+    mutual partners are exchanged among their fragments where that is clearly better; then the pairs are
     calibrated to this subject, and a fragment whose label breaks them takes the one free label
     that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
     cost within `reject`) are considered. Where the geometry can judge a labelled fragment, its
@@ -382,11 +388,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     for a, b in _handed_pairs(handed[0]):
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
-            swapped = np.where(state.labels[block] == a, b, a)
-            for f in block:  # all taken first: the two labels' fragments share frames
-                state.move(int(f), -1)
-            for f, m in zip(block, swapped):
-                state.move(int(f), int(m))
+            _relabel(state, block, np.where(state.labels[block] == a, b, a))
+    _unscramble(state, geometry, costs, plausible, _scaled_prior(state, geometry, subject))
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
@@ -405,11 +408,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
     since one that fits well may free the label another needs. A labelled fragment moves only
     when its own label fits it poorly."""
     labels, span = state.labels, state.spans
-    own_subject = calibrate(geometry, state.tracks)
-    ratio = own_subject.distance / geometry.distance
-    prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
-    if subject is not None:
-        prior = _preferring(subject.reference, prior)
+    prior = _scaled_prior(state, geometry, subject)
     fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
@@ -458,6 +457,83 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         fits = {key: value for key, value in fits.items() if not (key[1] in changed and near[key[0]])}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
+
+
+def _scaled_prior(state: Labelled, geometry: Geometry, subject: Calibration | None) -> Reference:
+    """The training subjects' distances scaled to this subject's size as labelled (or the
+    `subject`'s own, where calibrated)."""
+    ratio = calibrate(geometry, state.tracks).distance / geometry.distance
+    prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
+    return prior if subject is None else _preferring(subject.reference, prior)
+
+
+def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausible: list[np.ndarray],
+                prior: Reference) -> None:
+    """Exchange the labels of two or three mutual partners (a segment's or a plate's markers)
+    among the fragments holding them where another assignment of the same labels is clearly
+    better: it keeps the `prior` distances far better, or the network (`costs`) finds it twice
+    as good and the distances fit it as well. A cluster labelled in a cycle (ulna as radius,
+    radius as elbow, elbow as ulna) passes every check that follows, since the capture
+    calibrates itself on its own labels. Each new label must be plausible to the network."""
+    n = len(geometry.partners)
+    partnered = _partnered(geometry.partners)
+    depends = partnered | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
+    mutual = partnered & partnered.T
+    pairs = [(a, int(b)) for a in range(n) for b in geometry.partners[a] if b > a and mutual[a, b]]
+    groups = pairs + [(a, b, int(c)) for a, b in pairs for c in geometry.partners[a] if c > b and mutual[b, c]]
+    length = state.spans[:, 1] - state.spans[:, 0] + 1
+    own, judged = state.own_misfits(state.labels, prior)
+    doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
+    for group in groups:
+        members = np.flatnonzero(np.isin(state.labels, group))
+        doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
+            costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
+        if not doubted[members].any():
+            continue
+        for block in overlapping_blocks(state.spans, members):
+            if not doubted[block].any():
+                continue
+            labels, frames = state.labels[block].copy(), length[block].sum()
+            held = sorted(set(labels.tolist()))
+            if len(held) < 2:
+                continue
+            broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
+            network = length[block] @ costs[block, labels]
+            candidates = []  # (labels, whether the network finds them twice as good)
+            for order in permutations(held):  # the labels the block holds, exchanged among its fragments
+                exchanged = np.array([order[held.index(m)] for m in labels])
+                preferred = length[block] @ costs[block, exchanged] <= network / 2
+                if ((preferred or broken) and not (exchanged == labels).all()
+                        and all(m in plausible[f] for f, m in zip(block, exchanged))):
+                    candidates.append((exchanged, preferred))
+            if not candidates:
+                continue
+            lo, hi = state.spans[block, 0].min(), state.spans[block, 1].max()
+            near = (state.spans[:, 0] <= hi) & (state.spans[:, 1] >= lo) & (state.labels >= 0)
+            affected = np.flatnonzero(near & depends[np.maximum(state.labels, 0)][:, list(group)].any(axis=1))
+            in_block = np.isin(affected, block)
+            before = length[affected] @ own[affected]
+            best = None  # (the affected fragments' misfit, the labels)
+            for exchanged, preferred in candidates:
+                _relabel(state, block, exchanged)
+                after = np.array([state.misfit(int(f), int(state.labels[f]), prior)[0] for f in affected])
+                _relabel(state, block, labels)
+                cost = length[affected] @ after
+                fits = length[affected][in_block] @ after[in_block] <= GOOD * frames  # the block as exchanged
+                clearer = broken and before - cost >= BAD * frames
+                if fits and (clearer or preferred and cost <= before + GOOD * frames) and (best is None or cost < best[0]):
+                    best = (cost, exchanged)
+            if best is not None:
+                _relabel(state, block, best[1])
+                own, judged = state.own_misfits(state.labels, prior)
+
+
+def _relabel(state: Labelled, block: np.ndarray, labels: np.ndarray) -> None:
+    """Give the fragments `block` the `labels` (all taken first: they share frames)."""
+    for f in block:
+        state.move(int(f), -1)
+    for f, m in zip(block, labels):
+        state.move(int(f), int(m))
 
 
 def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:

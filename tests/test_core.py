@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from autolabel import LabelOptions, Labeller, TrialError, read_trial, tracking
+from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, tracking
 from autolabel.fill import carried, fill_gaps, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
@@ -207,6 +207,24 @@ def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
     assert np.array_equal(repaired.labels, true_labels)
     kept = tracking.repair_swaps(fragments, tracking.Labelling(true_labels, unsure), estimates)
     assert np.array_equal(kept.labels, true_labels)
+
+
+def test_a_cluster_labelled_in_a_cycle_is_put_back(model, running):
+    """A forearm plate's three labels given in a cycle over the whole trial: the capture's own
+    calibration, learned from those labels, accepts them; the training distances do not."""
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    a, b, c = (model.markers_.index(m) for m in ("RFAsuperior", "RFAradius", "RFAulna"))
+    cycled = np.select([true_labels == a, true_labels == b, true_labels == c], [b, c, a], true_labels)
+    options = LabelOptions()
+    costs = tracking.fragment_costs(fragments, estimates, options.reach)
+    decided = geometry.decide(fragments, tracking.Labelling(cycled, np.ones(len(cycled))), costs,
+                              model.geometry_, options.reject_cost)
+    in_cluster = np.isin(true_labels, (a, b, c))
+    assert in_cluster.sum() >= 3 and np.array_equal(decided.labels[in_cluster], true_labels[in_cluster])
 
 
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
