@@ -433,7 +433,9 @@ def assign_labels(costs: np.ndarray, fragments: Fragments, seeds: list[np.ndarra
             continue
         cost = np.array([np.where(free(f), costs[f], UNREACHABLE) for f in todo])
         padded = np.hstack([cost, np.full((len(todo), len(todo)), threshold)])
-        rows, cols = linear_sum_assignment(padded)
+        # each fragment weighs by the log of its length: a marker's fragment outweighs a short ghost
+        # beside it (which left whole-trial markers unlabelled), yet a poor fit cannot buy a label by length
+        rows, cols = linear_sum_assignment(padded * np.log1p(span[todo, 1] - span[todo, 0] + 1)[:, None])
         for r, c in zip(rows, cols):
             if c < n_markers and cost[r, c] <= threshold:
                 take(todo[r], c, cost[r])
