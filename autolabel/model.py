@@ -299,6 +299,8 @@ class Labeller(TrainingParams):
         labelling = tracking.label_from_network(fragments, network_costs, seeds, counts,
                                                 options.sure_length * trial.rate, options.reject_cost)
         labelling = tracking.repair_swaps(fragments, labelling, estimates)
+        fragments, labelling, network_costs = tracking.hand_over(fragments, labelling, network_costs, estimates,
+                                                                 options.reach, options.reject_cost)
         step(0.6, "checking fragments")
         ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers))
         seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))

@@ -459,6 +459,59 @@ def label_confidence(row: np.ndarray, m: int, threshold: float) -> float:
     return float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
 
 
+HAND_OVER = 3  # frames: a marker's new fragment may begin this many frames before its old one ends
+# (a ghost or a merged point beside the marker at the hand-over carries the old fragment on)
+
+
+def hand_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, estimates: np.ndarray,
+              reach: float, threshold: float) -> tuple[Fragments, Labelling, np.ndarray]:
+    """Give an unlabelled fragment its cheapest label (within `threshold`) where that label's
+    holders overlap it by at most `HAND_OVER` frames at its ends: those frames are cut from the
+    holders as new, unlabelled fragments. Without it a marker seen again a frame before its
+    last fragment ends stayed unlabelled for as long as it was seen. Returns the fragments, the
+    labelling and the `costs` (`fragment_costs` with `reach`) with the cut pieces added."""
+    ids, spans_, labels = fragments.ids.copy(), fragments.spans, labelling.labels.copy()
+    confidence = labelling.confidence.copy()
+    holder = _holders(ids, labels, costs.shape[1])
+    length = spans_[:, 1] - spans_[:, 0] + 1
+    n_fragments = len(labels)
+    best = np.argmin(costs, axis=1)
+    wanting = (labels < 0) & (length > 2 * HAND_OVER) & (costs[np.arange(len(labels)), best] <= threshold)
+    for g in sorted(np.flatnonzero(wanting), key=lambda g: -length[g]):
+        m = int(best[g])
+        a, b = spans_[g]
+        held = holder[a : b + 1, m]
+        inside = np.flatnonzero(held >= 0)
+        if not len(inside) or len(inside) > 2 * HAND_OVER:
+            continue
+        at_ends = (inside < HAND_OVER) | (inside >= len(held) - HAND_OVER)
+        if not at_ends.all():
+            continue
+        for frame in a + inside:  # each overlapping frame of a holder becomes a fragment of its own
+            slot = np.flatnonzero(ids[frame] == holder[frame, m])[0]
+            ids[frame, slot] = n_fragments
+            n_fragments += 1
+        holder[a : b + 1, m] = g
+        labels[g], confidence[g] = m, label_confidence(costs[g], m, threshold)
+    if n_fragments == len(labels):
+        return fragments, labelling, costs
+    cut = Fragments(fragments.points, ids, spans(ids))
+    new = np.arange(n_fragments) >= len(labels)
+    costs = np.vstack([costs, fragment_costs(cut, estimates, reach, new)[len(labels) :]])
+    grown = lambda values, fill: np.concatenate([values, np.full(n_fragments - len(labels), fill)])  # noqa: E731
+    return cut, Labelling(grown(labels, -1), grown(confidence, 0.0)), costs
+
+
+def _holders(ids: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
+    """The fragment holding each label in each frame `[F, M]` (-1: none)."""
+    holder = np.full((len(ids), n_markers), -1)
+    frames, slots = np.nonzero(ids >= 0)
+    f = ids[frames, slots]
+    keep = labels[f] >= 0
+    holder[frames[keep], labels[f[keep]]] = f[keep]
+    return holder
+
+
 # Swap repair (repair_swaps). Chosen by hand when it was written (commit 3064bcb), not tuned:
 SWAP_NEAR = 200.0  # mm: markers of one cluster, or a left and a right one, lie this close
 SWAP_CLEAR = 0.5  # a swap must halve the misfit: an even trade keeps the labels as they are

@@ -227,6 +227,32 @@ def test_a_cluster_labelled_in_a_cycle_is_put_back(model, running):
     assert in_cluster.sum() >= 3 and np.array_equal(decided.labels[in_cluster], true_labels[in_cluster])
 
 
+@pytest.mark.parametrize("overlap, handed_over", [(2, True), (tracking.HAND_OVER + 3, False)])
+def test_a_marker_seen_again_before_its_old_fragment_ends_takes_its_label(overlap, handed_over):
+    """Marker 0's old fragment runs on `overlap` frames past the start of its new one (a ghost
+    beside it at the hand-over): the new one takes the label, the overlap is cut off the old one."""
+    frames = 100
+    estimates = np.zeros((frames, 2, 3))
+    estimates[:, 1] = 500.0
+    points = np.full((frames, 2, 3), np.nan)
+    start = 50
+    points[: start + overlap, 0] = 1.0  # the old fragment, labelled 0
+    points[start:, 1] = 2.0  # the new one, unlabelled: its cheapest label is 0, held by the old one at its start
+    ids = np.full((frames, 2), -1)
+    ids[: start + overlap, 0], ids[start:, 1] = 0, 1
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    costs = tracking.fragment_costs(fragments, estimates, 45.0)
+    labelling = tracking.Labelling(np.array([0, -1]), np.array([0.9, 0.0]))
+    cut, labelled, cut_costs = tracking.hand_over(fragments, labelling, costs, estimates, 45.0, 0.8)
+    trajectory = cut.trajectories(labelled, 2)[:, 0, 0]
+    if handed_over:
+        assert labelled.labels[:2].tolist() == [0, 0] and (labelled.labels[2:] == -1).all()
+        assert len(cut_costs) == len(labelled.labels) == 2 + overlap
+        assert (trajectory[:start] == 1.0).all() and (trajectory[start:] == 2.0).all()
+    else:
+        assert cut is fragments and labelled is labelling and cut_costs is costs
+
+
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     """A marker seen again after a gap, taken at first for a neighbour that is hidden then."""
     trial = running("subject04", 3)
