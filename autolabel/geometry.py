@@ -8,7 +8,7 @@ geometry disposes.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import combinations, permutations
 
 import numpy as np
@@ -36,7 +36,9 @@ class Geometry:
     """Each marker's rigid partners `[M, K]` (-1: none), their mean distance, its spread between
     training subjects and within a trial (mm); and tetrahedra `[T, 4]` of mutually rigid
     markers with their handedness `[T]` (+1 or -1, see `volumes`), the same in every training
-    trial: a cluster plate's front and back."""
+    trial: a cluster plate's front and back; and `orders` `[R, 3]` (a, b, c) of rigid markers,
+    a farther from c than b is by at least ORDERED in every training trial: a segment's top and
+    bottom marker, which its distances alone cannot tell apart on a new subject."""
 
     partners: np.ndarray
     distance: np.ndarray
@@ -44,6 +46,7 @@ class Geometry:
     within: np.ndarray
     tetrahedra: np.ndarray
     handedness: np.ndarray
+    orders: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))  # models before it: none
 
     def prior(self, scale: float = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale`, with a
@@ -88,7 +91,20 @@ def learn(trials: list[np.ndarray]) -> Geometry:
     within = np.sqrt(np.nanmean(spreads**2, axis=0))
     tetrahedra, handedness = _handed(trials, partners, rigid)
     return Geometry(partners, take(mean), np.maximum(take(between), 5.0), np.maximum(take(within), 1.0),
-                    tetrahedra, handedness)
+                    tetrahedra, handedness, _ordered(means, rigid))
+
+
+ORDERED = 20.0  # mm: a's distance to c exceeds b's by at least this in every training trial's mean
+
+
+def _ordered(means: np.ndarray, rigid: np.ndarray) -> np.ndarray:
+    """Triples (a, b, c) of mutually rigid markers where a lies farther from c than b does by
+    ORDERED or more in every training trial (`means` `[trials, M, M]`, two trials at least)."""
+    if len(means) < 2:
+        return np.zeros((0, 3), dtype=np.int64)
+    farther = np.all(means[:, :, None, :] - means[:, None, :, :] >= ORDERED, axis=0)  # [a, b, c]
+    a, b, c = np.nonzero(farther & rigid[:, :, None] & rigid[:, None, :] & rigid[None, :, :])
+    return np.stack([a, b, c], axis=1).astype(np.int64)
 
 
 def shape_misfit(geometry: Geometry, tracks: np.ndarray) -> float:
@@ -163,12 +179,14 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
 @dataclass(frozen=True)
 class Calibration:
     """The subject's own geometry, measured on one of its labelled trials (the session's static
-    trial): its pairs' distances, and tetrahedra `[T, 4]` of rigid markers with the handedness
-    `[T]` they have on this subject, whose plates may sit turned from the training subjects'."""
+    trial): its pairs' distances, tetrahedra `[T, 4]` of rigid markers with the handedness
+    `[T]` they have on this subject, whose plates may sit turned from the training subjects',
+    and the training `orders` that hold on this subject."""
 
     reference: Reference
     tetrahedra: np.ndarray
     handedness: np.ndarray
+    orders: np.ndarray
 
 
 STATIC_MISFIT = 2.5  # a static trial whose labelling breaks the training distances more (`shape_misfit`) calibrates nothing
@@ -210,7 +228,11 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     steady &= np.abs(own.distance - prior.distance) <= 2 * prior.tolerance  # narrows the prior, never overrules it
     reference = Reference(partners, np.where(steady, own.distance, np.nan),
                           np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
-    return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # orders never seen whole: all NaN
+        held = np.nanmedian(_order_gaps(tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)], geometry.orders), axis=0)
+    return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64),
+                       geometry.orders[held >= ORDERED / 2])
 
 
 def _partnered(partners: np.ndarray) -> np.ndarray:
@@ -366,7 +388,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
     the set lacks, such as a medial marker left on, gives back the label it took); two labels
-    that mirror a tetrahedron of known handedness are swapped back; the labels of two or three
+    that mirror a tetrahedron of known handedness, or that reverse the training `orders` of
+    their distances to third markers, are swapped back; the labels of two or three
     mutual partners are exchanged among their fragments where that is clearly better; then the pairs are
     calibrated to this subject, and a fragment whose label breaks them takes the one free label
     that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
@@ -374,7 +397,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     fit is the fragment's confidence.
 
     With the `subject`'s own calibration (from its static trial), its distances stand in for the
-    training subjects' where labels move, and its handedness for theirs. What finally unlabels a
+    training subjects' where labels move, and its handedness and orders for theirs. What finally unlabels a
     fragment is the calibration on this capture's own frames: a static pose's distances, off by
     up to 40 mm in movement for some pairs, unlabelled good fragments (on running, 5 % of one
     trial's samples).
@@ -389,7 +412,16 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
             _relabel(state, block, np.where(state.labels[block] == a, b, a))
-    _unscramble(state, geometry, costs, plausible, _scaled_prior(state, geometry, subject))
+    prior = _scaled_prior(state, geometry, subject)
+    orders = geometry.orders if subject is None else subject.orders
+    for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
+        members = np.flatnonzero((state.labels == a) | (state.labels == b))
+        for block in _reversed(state, orders, a, b, overlapping_blocks(state.spans, members)):
+            labels, before = state.labels[block].copy(), _block_misfit(state, block, prior)
+            _relabel(state, block, np.where(labels == a, b, a))
+            if _block_misfit(state, block, prior) > before + GOOD:  # the distances object: a plate turned on this subject
+                _relabel(state, block, labels)
+    _unscramble(state, geometry, costs, plausible, prior)
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
@@ -575,6 +607,42 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
     if fits and fits[0][0] <= GOOD and (len(fits) == 1 or fits[1][0] > BAD):
         return fits[0][1]
     return None
+
+
+def _reversed(state: Labelled, orders: np.ndarray, a: int, b: int, blocks: list[np.ndarray]) -> list[np.ndarray]:
+    """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
+    swapped: as labelled, at most FLIPPED of the `orders` between the two (which of them lies
+    farther from a third marker) hold, two orders at least, each judged on the majority of
+    CALIBRATION_FRAMES spread over the capture where the two distances differ by ORDERED / 2
+    or more (one third marker labelled wrong cannot swap the two)."""
+    pair = ((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a))
+    n_frames = len(state.tracks)
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
+    gap = _order_gaps(state.tracks[frames], orders[pair])
+    judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
+    out = []
+    for block in blocks:
+        inside = (frames >= state.spans[block, 0].min()) & (frames <= state.spans[block, 1].max())
+        votes = judged[inside]
+        counted = votes.sum(axis=0) >= VOTES / 4  # orders judged on enough frames
+        holding = (np.where(votes, gap[inside] > 0, False).sum(axis=0) > votes.sum(axis=0) / 2)[counted]
+        if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
+            out.append(block)
+    return out
+
+
+def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """How much farther a lies from c than b does `[F, R]` for `orders` (a, b, c) in
+    trajectories `[F, M, 3]`: positive where the order holds."""
+    farther, nearer, third = orders.T
+    return (np.linalg.norm(tracks[:, farther] - tracks[:, third], axis=-1)
+            - np.linalg.norm(tracks[:, nearer] - tracks[:, third], axis=-1))
+
+
+def _block_misfit(state: Labelled, block: np.ndarray, reference: Reference) -> float:
+    """The mean misfit of the fragments `block` for their labels, weighted by their lengths."""
+    length = state.spans[block, 1] - state.spans[block, 0] + 1
+    return float(length @ [state.misfit(int(f), int(state.labels[f]), reference)[0] for f in block] / length.sum())
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:

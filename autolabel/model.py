@@ -404,7 +404,8 @@ class Labeller(TrainingParams):
             model.reference_shape_ = arrays["reference_shape"]
             model.body_radius_ = float(arrays["body_radius"])
             model.geometry_ = geometry.Geometry(**{field.name: arrays[f"geometry_{field.name}"]
-                                                   for field in dataclasses.fields(geometry.Geometry)})
+                                                   for field in dataclasses.fields(geometry.Geometry)
+                                                   if f"geometry_{field.name}" in arrays})  # a newer field has a default
             model.markers_, model.metrics_, model.versions_ = meta["markers"], meta["metrics"], meta["versions"]
         except (KeyError, TypeError, TrialError) as error:
             raise ModelFileError(f"{name}: an incomplete autolabel model file ({error})") from None
