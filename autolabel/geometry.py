@@ -412,16 +412,12 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
             _relabel(state, block, np.where(state.labels[block] == a, b, a))
-    prior = _scaled_prior(state, geometry, subject)
     orders = geometry.orders if subject is None else subject.orders
     for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _reversed(state, orders, a, b, overlapping_blocks(state.spans, members)):
-            labels, before = state.labels[block].copy(), _block_misfit(state, block, prior)
-            _relabel(state, block, np.where(labels == a, b, a))
-            if _block_misfit(state, block, prior) > before + GOOD:  # the distances object: a plate turned on this subject
-                _relabel(state, block, labels)
-    _unscramble(state, geometry, costs, plausible, prior)
+            _relabel(state, block, np.where(state.labels[block] == a, b, a))
+    _unscramble(state, geometry, costs, plausible, _scaled_prior(state, geometry, subject))
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
@@ -637,12 +633,6 @@ def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
     farther, nearer, third = orders.T
     return (np.linalg.norm(tracks[:, farther] - tracks[:, third], axis=-1)
             - np.linalg.norm(tracks[:, nearer] - tracks[:, third], axis=-1))
-
-
-def _block_misfit(state: Labelled, block: np.ndarray, reference: Reference) -> float:
-    """The mean misfit of the fragments `block` for their labels, weighted by their lengths."""
-    length = state.spans[block, 1] - state.spans[block, 0] + 1
-    return float(length @ [state.misfit(int(f), int(state.labels[f]), reference)[0] for f in block] / length.sum())
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:

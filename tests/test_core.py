@@ -227,6 +227,24 @@ def test_a_cluster_labelled_in_a_cycle_is_put_back(model, running):
     assert in_cluster.sum() >= 3 and np.array_equal(decided.labels[in_cluster], true_labels[in_cluster])
 
 
+def test_an_arm_plate_labelled_the_other_way_round_is_put_back(model, running):
+    """RUA1 and RUA2 exchanged over a whole trial: the plate's handedness differs between the
+    training subjects, but RUA1 lies farther from the elbow than RUA2 on every one of them."""
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    a, b = model.markers_.index("RUA1"), model.markers_.index("RUA2")
+    swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
+    options = LabelOptions()
+    costs = tracking.fragment_costs(fragments, estimates, options.reach)
+    decided = geometry.decide(fragments, tracking.Labelling(swapped, np.ones(len(swapped))), costs,
+                              model.geometry_, options.reject_cost)
+    on_plate = np.isin(true_labels, (a, b))
+    assert on_plate.sum() >= 2 and np.array_equal(decided.labels[on_plate], true_labels[on_plate])
+
+
 @pytest.mark.parametrize("overlap, handed_over", [(2, True), (tracking.HAND_OVER + 3, False)])
 def test_a_marker_seen_again_before_its_old_fragment_ends_takes_its_label(overlap, handed_over):
     """Marker 0's old fragment runs on `overlap` frames past the start of its new one (a ghost

@@ -42,6 +42,24 @@ def test_a_saved_and_reloaded_model_labels_bit_for_bit_as_before(small, tmp_path
         assert {"meta", "weight_0", "bias_1", "reference_shape"} <= set(npz.files)
 
 
+def test_a_model_file_made_before_the_distance_orders_still_labels(small, tmp_path):
+    """Files saved before `Geometry.orders` existed lack it: they load, and label without orders."""
+    model, capture = small
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    with np.load(buffer, allow_pickle=False) as npz:
+        arrays = {key: npz[key] for key in npz.files if key != "geometry_orders"}
+    assert len(arrays) == len(npz.files) - 1
+    path = tmp_path / "older.model"
+    with open(path, "wb") as handle:
+        np.savez(handle, **arrays)
+    older = Labeller.load(path)
+    assert older.geometry_.orders.shape == (0, 3) and len(model.geometry_.orders)
+    labelled, _ = older.label(capture)
+    assert labelled.labels[: len(model.markers_)] == model.markers_
+
+
 def test_a_torch_model_file_of_the_old_format_is_refused_with_how_to_retrain(tmp_path):
     import torch
 
