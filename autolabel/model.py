@@ -297,6 +297,8 @@ class Labeller(TrainingParams):
         labelling = tracking.label_from_network(fragments, network_costs, seeds, counts,
                                                 options.sure_length * trial.rate, options.reject_cost)
         labelling = tracking.repair_swaps(fragments, labelling, estimates)
+        fragments, labelling, network_costs = tracking.hand_over(fragments, labelling, network_costs, estimates,
+                                                                 options.reach, options.reject_cost)
         step(0.6, "checking fragments")
         ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers))
         seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))
@@ -400,7 +402,8 @@ class Labeller(TrainingParams):
             model.reference_shape_ = arrays["reference_shape"]
             model.body_radius_ = float(arrays["body_radius"])
             model.geometry_ = geometry.Geometry(**{field.name: arrays[f"geometry_{field.name}"]
-                                                   for field in dataclasses.fields(geometry.Geometry)})
+                                                   for field in dataclasses.fields(geometry.Geometry)
+                                                   if f"geometry_{field.name}" in arrays})  # a newer field has a default
             model.markers_, model.metrics_, model.versions_ = meta["markers"], meta["metrics"], meta["versions"]
         except (KeyError, TypeError, TrialError) as error:
             raise ModelFileError(f"{name}: an incomplete autolabel model file ({error})") from None
