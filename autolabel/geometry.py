@@ -8,8 +8,8 @@ geometry disposes.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
-from itertools import combinations
+from dataclasses import dataclass, field
+from itertools import combinations, permutations
 
 import numpy as np
 from numba import njit
@@ -43,7 +43,9 @@ class Geometry:
     """Each marker's rigid partners `[M, K]` (-1: none), their mean distance, its spread between
     training subjects and within a trial (mm); and tetrahedra `[T, 4]` of mutually rigid
     markers with their handedness `[T]` (+1 or -1, see `volumes`), the same in every training
-    trial: a cluster plate's front and back."""
+    trial: a cluster plate's front and back; and `orders` `[R, 3]` (a, b, c) of rigid markers,
+    a farther from c than b is by at least ORDERED in every training trial: a segment's top and
+    bottom marker, which its distances alone cannot tell apart on a new subject."""
 
     partners: np.ndarray
     distance: np.ndarray
@@ -51,6 +53,7 @@ class Geometry:
     within: np.ndarray
     tetrahedra: np.ndarray
     handedness: np.ndarray
+    orders: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))  # models before it: none
 
     def prior(self, scale: float = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale`, with a
@@ -95,7 +98,20 @@ def learn(trials: list[np.ndarray]) -> Geometry:
     within = np.sqrt(np.nanmean(spreads**2, axis=0))
     tetrahedra, handedness = _handed(trials, partners, rigid)
     return Geometry(partners, take(mean), np.maximum(take(between), 5.0), np.maximum(take(within), 1.0),
-                    tetrahedra, handedness)
+                    tetrahedra, handedness, _ordered(means, rigid))
+
+
+ORDERED = 20.0  # mm: a's distance to c exceeds b's by at least this in every training trial's mean
+
+
+def _ordered(means: np.ndarray, rigid: np.ndarray) -> np.ndarray:
+    """Triples (a, b, c) of mutually rigid markers where a lies farther from c than b does by
+    ORDERED or more in every training trial (`means` `[trials, M, M]`, two trials at least)."""
+    if len(means) < 2:
+        return np.zeros((0, 3), dtype=np.int64)
+    farther = np.all(means[:, :, None, :] - means[:, None, :, :] >= ORDERED, axis=0)  # [a, b, c]
+    a, b, c = np.nonzero(farther & rigid[:, :, None] & rigid[:, None, :] & rigid[None, :, :])
+    return np.stack([a, b, c], axis=1).astype(np.int64)
 
 
 def shape_misfit(geometry: Geometry, tracks: np.ndarray) -> float:
@@ -109,13 +125,21 @@ def _prior_misfits(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, 
     """Clipped squared z-scores `[F, M, K]` of labelled trajectories' distances to each marker's
     partners, against the training subjects' distances scaled to this subject, and those
     distances (None: no pair is measured)."""
-    partners = np.maximum(geometry.partners, 0)
-    d = np.sqrt(((tracks[:, :, None] - tracks[:, partners]) ** 2).sum(axis=-1))  # [F, M, K]
-    d[:, geometry.partners < 0] = np.nan
+    d = partner_distances(geometry.partners, tracks)
     if np.isnan(d).all():
         return None
     prior = geometry.prior(float(np.nanmedian(d / geometry.distance)))
     return np.minimum(((d - prior.distance) / prior.tolerance) ** 2, CLIP), prior
+
+
+def partner_distances(partners: np.ndarray, tracks: np.ndarray) -> np.ndarray:
+    """Distances `[F, M, K]` from every marker of trajectories `[F, M, 3]` to its partners `[M, K]`
+    (NaN: no partner), their squares summed per coordinate in the order numpy's sum over the
+    last axis adds them, without its `[F, M, K, 3]` temporary (a quarter of the time)."""
+    rows = np.maximum(partners, 0)
+    d = np.sqrt(sum((tracks[:, :, None, k] - tracks[:, rows, k]) ** 2 for k in range(3)))
+    d[:, partners < 0] = np.nan
+    return d
 
 
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
@@ -170,12 +194,14 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
 @dataclass(frozen=True)
 class Calibration:
     """The subject's own geometry, measured on one of its labelled trials (the session's static
-    trial): its pairs' distances, and tetrahedra `[T, 4]` of rigid markers with the handedness
-    `[T]` they have on this subject, whose plates may sit turned from the training subjects'."""
+    trial): its pairs' distances, tetrahedra `[T, 4]` of rigid markers with the handedness
+    `[T]` they have on this subject, whose plates may sit turned from the training subjects',
+    and the training `orders` that hold on this subject."""
 
     reference: Reference
     tetrahedra: np.ndarray
     handedness: np.ndarray
+    orders: np.ndarray
 
 
 STATIC_MISFIT = 2.5  # a static trial whose labelling breaks the training distances more (`shape_misfit`) calibrates nothing
@@ -203,10 +229,7 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
         return None
     partners = geometry.partners
     fits, prior = _fits_prior(geometry, tracks)
-    mutual = np.zeros((len(partners),) * 2, dtype=bool)
-    rows = np.repeat(np.arange(len(partners)), partners.shape[1])
-    mutual[rows[partners.ravel() >= 0], partners.ravel()[partners.ravel() >= 0]] = True
-    mutual &= mutual.T
+    mutual = _partnered(partners) & _partnered(partners).T
     found = {tuple(sorted((m, int(b), int(c), int(d))))
              for m, row in enumerate(partners) for b, c, d in combinations(row[row >= 0], 3)
              if mutual[b, c] and mutual[b, d] and mutual[c, d]}
@@ -220,7 +243,19 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     steady &= np.abs(own.distance - prior.distance) <= 2 * prior.tolerance  # narrows the prior, never overrules it
     reference = Reference(partners, np.where(steady, own.distance, np.nan),
                           np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
-    return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # orders never seen whole: all NaN
+        held = np.nanmedian(_order_gaps(tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)], geometry.orders), axis=0)
+    return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64),
+                       geometry.orders[held >= ORDERED / 2])
+
+
+def _partnered(partners: np.ndarray) -> np.ndarray:
+    """`[M, M]`: whether marker m has marker b among its `partners` `[M, K]`."""
+    out = np.zeros((len(partners),) * 2, dtype=bool)
+    rows = np.repeat(np.arange(len(partners)), partners.shape[1])
+    out[rows[partners.ravel() >= 0], partners.ravel()[partners.ravel() >= 0]] = True
+    return out
 
 
 def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, Reference]:
@@ -241,10 +276,7 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     A pair is calibrated when it is about as steady as in training and within the training
     subjects' range; the others are not judged on (NaN).
     """
-    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
-    partners = np.maximum(geometry.partners, 0)
-    d = np.sqrt(((sample[:, :, None] - sample[:, partners]) ** 2).sum(axis=-1))  # [S, M, K]
-    d[:, geometry.partners < 0] = np.nan
+    d = partner_distances(geometry.partners, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
@@ -275,8 +307,7 @@ def _nanmedian(values):  # pragma: no cover - compiled
                 column[n] = values[s, c]
                 n += 1
         if n:
-            ordered = np.sort(column[:n])
-            out[c] = (ordered[(n - 1) // 2] + ordered[n // 2]) / 2.0
+            out[c] = np.median(column[:n])  # numba's: selection, not a sort; (a + b) / 2 of the middle two
     return out
 
 
@@ -368,15 +399,18 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
     the set lacks, such as a medial marker left on, gives back the label it took); two labels
-    that mirror a tetrahedron of known handedness are swapped back; a label that a persistent
-    unlabelled point contests goes to whichever of the two keeps the distances clearly better,
-    or to neither (`_contest`); then the pairs are calibrated to this subject, and a fragment
-    whose label breaks them takes the one free label that fits, or none. Only labels the network
-    finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
-    the geometry can judge a labelled fragment, its fit is the fragment's confidence.
+    that mirror a tetrahedron of known handedness, or that reverse the training `orders` of
+    their distances to third markers, are swapped back; the labels of two or three
+    mutual partners are exchanged among their fragments where that is clearly better; a label
+    that a persistent unlabelled point contests goes to whichever of the two keeps the distances
+    clearly better, or to neither (`_contest`); then the pairs are
+    calibrated to this subject, and a fragment whose label breaks them takes the one free label
+    that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
+    cost within `reject`) are considered. Where the geometry can judge a labelled fragment, its
+    fit is the fragment's confidence.
 
     With the `subject`'s own calibration (from its static trial), its distances stand in for the
-    training subjects' where labels move, and its handedness for theirs. What finally unlabels a
+    training subjects' where labels move, and its handedness and orders for theirs. What finally unlabels a
     fragment is the calibration on this capture's own frames: a static pose's distances, off by
     up to 40 mm in movement for some pairs, unlabelled good fragments (on running, 5 % of one
     trial's samples).
@@ -384,18 +418,20 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
     plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
-    prior = _scaled_prior(state, geometry, subject)
-    _follow_prior(state, geometry, plausible, prior)
+    _follow_prior(state, geometry, plausible, subject)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     for a, b in _handed_pairs(handed[0]):
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
-            swapped = np.where(state.labels[block] == a, b, a)
-            for f in block:  # all taken first: the two labels' fragments share frames
-                state.move(int(f), -1)
-            for f, m in zip(block, swapped):
-                state.move(int(f), int(m))
+            _relabel(state, block, np.where(state.labels[block] == a, b, a))
+    orders = geometry.orders if subject is None else subject.orders
+    for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
+        members = np.flatnonzero((state.labels == a) | (state.labels == b))
+        for block in _reversed(state, orders, a, b, overlapping_blocks(state.spans, members)):
+            _relabel(state, block, np.where(state.labels[block] == a, b, a))
+    prior = _scaled_prior(state, geometry, subject)
+    _unscramble(state, geometry, costs, plausible, prior)
     _contest(state, plausible, prior)
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
@@ -408,11 +444,14 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     return Labelling(state.labels, confidence)
 
 
-def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray], prior: Reference) -> None:
-    """Move labels where the `prior` distances (`_scaled_prior`) fit another fragment far
-    better; the best move first, since one that fits well may free the label another needs. A
-    labelled fragment moves only when its own label fits it poorly."""
+def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
+                  subject: Calibration | None) -> None:
+    """Move labels where the training subjects' distances, scaled to this subject (or the
+    `subject`'s own, where calibrated), fit another fragment far better; the best move first,
+    since one that fits well may free the label another needs. A labelled fragment moves only
+    when its own label fits it poorly."""
     labels, span = state.labels, state.spans
+    prior = _scaled_prior(state, geometry, subject)
     fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
@@ -464,11 +503,72 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
 
 
 def _scaled_prior(state: Labelled, geometry: Geometry, subject: Calibration | None) -> Reference:
-    """The training subjects' distances scaled to this subject (its labelled pairs' median ratio
-    to them), or the `subject`'s own where calibrated."""
+    """The training subjects' distances scaled to this subject's size as labelled (or the
+    `subject`'s own, where calibrated)."""
     ratio = calibrate(geometry, state.tracks).distance / geometry.distance
     prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
     return prior if subject is None else _preferring(subject.reference, prior)
+
+
+def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausible: list[np.ndarray],
+                prior: Reference) -> None:
+    """Exchange the labels of two or three mutual partners (a segment's or a plate's markers)
+    among the fragments holding them where another assignment of the same labels is clearly
+    better: it keeps the `prior` distances far better, or the network (`costs`) finds it twice
+    as good and the distances fit it as well. A cluster labelled in a cycle (ulna as radius,
+    radius as elbow, elbow as ulna) passes every check that follows, since the capture
+    calibrates itself on its own labels. Each new label must be plausible to the network."""
+    n = len(geometry.partners)
+    partnered = _partnered(geometry.partners)
+    depends = partnered | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
+    mutual = partnered & partnered.T
+    pairs = [(a, int(b)) for a in range(n) for b in geometry.partners[a] if b > a and mutual[a, b]]
+    groups = pairs + [(a, b, int(c)) for a, b in pairs for c in geometry.partners[a] if c > b and mutual[b, c]]
+    length = state.spans[:, 1] - state.spans[:, 0] + 1
+    own, judged = state.own_misfits(state.labels, prior)
+    doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
+    for group in groups:
+        members = np.flatnonzero(np.isin(state.labels, group))
+        doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
+            costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
+        if not doubted[members].any():
+            continue
+        for block in overlapping_blocks(state.spans, members):
+            if not doubted[block].any():
+                continue
+            labels, frames = state.labels[block].copy(), length[block].sum()
+            held = sorted(set(labels.tolist()))
+            if len(held) < 2:
+                continue
+            broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
+            network = length[block] @ costs[block, labels]
+            candidates = []  # (labels, whether the network finds them twice as good)
+            for order in permutations(held):  # the labels the block holds, exchanged among its fragments
+                exchanged = np.array([order[held.index(m)] for m in labels])
+                preferred = length[block] @ costs[block, exchanged] <= network / 2
+                if ((preferred or broken) and not (exchanged == labels).all()
+                        and all(m in plausible[f] for f, m in zip(block, exchanged))):
+                    candidates.append((exchanged, preferred))
+            if not candidates:
+                continue
+            lo, hi = state.spans[block, 0].min(), state.spans[block, 1].max()
+            near = (state.spans[:, 0] <= hi) & (state.spans[:, 1] >= lo) & (state.labels >= 0)
+            affected = np.flatnonzero(near & depends[np.maximum(state.labels, 0)][:, list(group)].any(axis=1))
+            in_block = np.isin(affected, block)
+            before = length[affected] @ own[affected]
+            best = None  # (the affected fragments' misfit, the labels)
+            for exchanged, preferred in candidates:
+                _relabel(state, block, exchanged)
+                after = np.array([state.misfit(int(f), int(state.labels[f]), prior)[0] for f in affected])
+                _relabel(state, block, labels)
+                cost = length[affected] @ after
+                fits = length[affected][in_block] @ after[in_block] <= GOOD * frames  # the block as exchanged
+                clearer = broken and before - cost >= BAD * frames
+                if fits and (clearer or preferred and cost <= before + GOOD * frames) and (best is None or cost < best[0]):
+                    best = (cost, exchanged)
+            if best is not None:
+                _relabel(state, block, best[1])
+                own, judged = state.own_misfits(state.labels, prior)
 
 
 def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> None:
@@ -503,6 +603,14 @@ def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> 
                     state.move(f, -1)
             if labels[g] >= 0:
                 break
+
+
+def _relabel(state: Labelled, block: np.ndarray, labels: np.ndarray) -> None:
+    """Give the fragments `block` the `labels` (all taken first: they share frames)."""
+    for f in block:
+        state.move(int(f), -1)
+    for f, m in zip(block, labels):
+        state.move(int(f), int(m))
 
 
 def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:
@@ -544,6 +652,36 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
     if fits and fits[0][0] <= GOOD and (len(fits) == 1 or fits[1][0] > BAD):
         return fits[0][1]
     return None
+
+
+def _reversed(state: Labelled, orders: np.ndarray, a: int, b: int, blocks: list[np.ndarray]) -> list[np.ndarray]:
+    """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
+    swapped: as labelled, at most FLIPPED of the `orders` between the two (which of them lies
+    farther from a third marker) hold, two orders at least, each judged on the majority of
+    CALIBRATION_FRAMES spread over the capture where the two distances differ by ORDERED / 2
+    or more (one third marker labelled wrong cannot swap the two)."""
+    pair = ((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a))
+    n_frames = len(state.tracks)
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
+    gap = _order_gaps(state.tracks[frames], orders[pair])
+    judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
+    out = []
+    for block in blocks:
+        inside = (frames >= state.spans[block, 0].min()) & (frames <= state.spans[block, 1].max())
+        votes = judged[inside]
+        counted = votes.sum(axis=0) >= VOTES / 4  # orders judged on enough frames
+        holding = (np.where(votes, gap[inside] > 0, False).sum(axis=0) > votes.sum(axis=0) / 2)[counted]
+        if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
+            out.append(block)
+    return out
+
+
+def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """How much farther a lies from c than b does `[F, R]` for `orders` (a, b, c) in
+    trajectories `[F, M, 3]`: positive where the order holds."""
+    farther, nearer, third = orders.T
+    return (np.linalg.norm(tracks[:, farther] - tracks[:, third], axis=-1)
+            - np.linalg.norm(tracks[:, nearer] - tracks[:, third], axis=-1))
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:

@@ -10,9 +10,9 @@ import zipfile
 from typing import Callable, BinaryIO
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from autolabel import fill, geometry, tracking
+from autolabel.assignment import pair_frames
 from autolabel.intervals import pack, runs
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
@@ -245,7 +245,8 @@ class Labeller(TrainingParams):
             heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
         est = self._predict(centred, turn, *box(box_sample @ turn, self.box_quantile))
-        return est + centre[:, None], float(heading)
+        est += centre[:, None]  # in place: one capture-sized array fewer
+        return est, float(heading)
 
     def _heading_correction(self, centred: np.ndarray, turn: np.ndarray) -> float:
         """Angle that turns the body frame `turn` onto the training shape, after pairing points with estimates.
@@ -261,12 +262,9 @@ class Labeller(TrainingParams):
         """The points `[F, M, 3]` paired one to one with the network's estimates under the body
         frame `turn`, frame by frame (optimal assignment): a labelling of the frames."""
         est = self._predict(centred, turn, *box(centred @ turn, self.box_quantile))
-        paired = np.full_like(est, np.nan)
-        distances = np.sqrt(fill.squared_distances(est, centred))  # [F, M, N]
-        for f in range(len(centred)):
-            valid = np.flatnonzero(~np.isnan(centred[f, :, 0]))
-            rows, cols = linear_sum_assignment(distances[f][:, valid])
-            paired[f, rows] = centred[f, valid[cols]]
+        slots = pair_frames(est, centred)  # [F, M], -1: none
+        paired = centred[np.arange(len(centred))[:, None], np.maximum(slots, 0)]
+        paired[slots < 0] = np.nan
         return paired
 
     # ------------------------------------------------------------------------------ labelling
@@ -299,6 +297,8 @@ class Labeller(TrainingParams):
         labelling = tracking.label_from_network(fragments, network_costs, seeds, counts,
                                                 options.sure_length * trial.rate, options.reject_cost)
         labelling = tracking.repair_swaps(fragments, labelling, estimates)
+        fragments, labelling, network_costs = tracking.hand_over(fragments, labelling, network_costs, estimates,
+                                                                 options.reach, options.reject_cost)
         step(0.6, "checking fragments")
         ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers))
         seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))
@@ -402,7 +402,8 @@ class Labeller(TrainingParams):
             model.reference_shape_ = arrays["reference_shape"]
             model.body_radius_ = float(arrays["body_radius"])
             model.geometry_ = geometry.Geometry(**{field.name: arrays[f"geometry_{field.name}"]
-                                                   for field in dataclasses.fields(geometry.Geometry)})
+                                                   for field in dataclasses.fields(geometry.Geometry)
+                                                   if f"geometry_{field.name}" in arrays})  # a newer field has a default
             model.markers_, model.metrics_, model.versions_ = meta["markers"], meta["metrics"], meta["versions"]
         except (KeyError, TypeError, TrialError) as error:
             raise ModelFileError(f"{name}: an incomplete autolabel model file ({error})") from None
@@ -489,14 +490,11 @@ def _far(labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach:
 
 def _unlabelled(fragments: Fragments, labelling: Labelling) -> np.ndarray:
     """The points of unlabelled fragments `[F, U, 3]`, packed into as few columns as never overlap."""
-    points, ids, span, labels = fragments.points, fragments.ids, fragments.spans, labelling.labels
+    span, unlabelled = fragments.spans, labelling.labels < 0
     column = np.full(len(span), -1)
-    column[labels < 0] = pack(span[labels < 0, 0], span[labels < 0, 1] + 1)
-    frames, slots = np.nonzero(ids >= 0)
-    keep = labels[ids[frames, slots]] < 0
-    extra = np.full((len(points), int(column.max()) + 1 if (column >= 0).any() else 0, 3), np.nan)
-    extra[frames[keep], column[ids[frames[keep], slots[keep]]]] = points[frames[keep], slots[keep]]
-    return extra
+    column[unlabelled] = pack(span[unlabelled, 0], span[unlabelled, 1] + 1)
+    # the trajectories of the unlabelled fragments, each labelled with its column
+    return fragments.trajectories(Labelling(column, labelling.confidence), int(column.max()) + 1)
 
 
 def _low_confidence(fragments: Fragments, labelling: Labelling, level: float) -> np.ndarray:

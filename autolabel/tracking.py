@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.optimize import linear_sum_assignment
 
+from autolabel.assignment import linear_sum_assignment
 from autolabel.fill import squared_distances
 from autolabel.intervals import runs
 from autolabel.normalise import centroids
@@ -358,15 +358,20 @@ def _trajectories(points, fragment, labels, n_markers):  # pragma: no cover - co
 
 
 def spans(fragment: np.ndarray) -> np.ndarray:
-    """First and last frame `[fragments, 2]` of every fragment."""
-    n_fragments = int(fragment.max()) + 1
-    frames = np.broadcast_to(np.arange(len(fragment))[:, None], fragment.shape)
-    valid = fragment >= 0
-    first = np.full(n_fragments, len(fragment))
-    last = np.full(n_fragments, -1)
-    np.minimum.at(first, fragment[valid], frames[valid])
-    np.maximum.at(last, fragment[valid], frames[valid])
-    return np.stack([first, last], axis=1)
+    """First and last frame `[fragments, 2]` of every fragment (of the slots' ids `[F, N]`, -1: none)."""
+    return _spans(np.ascontiguousarray(fragment, dtype=np.int64))
+
+
+@njit(cache=True)
+def _spans(fragment):  # pragma: no cover - compiled
+    out = np.empty((fragment.max() + 1, 2), dtype=np.int64)
+    out[:, 0], out[:, 1] = len(fragment), -1
+    for t in range(len(fragment)):
+        for f in fragment[t]:
+            if f >= 0:
+                out[f, 0] = min(out[f, 0], t)
+                out[f, 1] = t
+    return out
 
 
 def sections(counts: np.ndarray) -> list[tuple[int, int]]:
@@ -433,7 +438,9 @@ def assign_labels(costs: np.ndarray, fragments: Fragments, seeds: list[np.ndarra
             continue
         cost = np.array([np.where(free(f), costs[f], UNREACHABLE) for f in todo])
         padded = np.hstack([cost, np.full((len(todo), len(todo)), threshold)])
-        rows, cols = linear_sum_assignment(padded)
+        # each fragment weighs by the log of its length: a marker's fragment outweighs a short ghost
+        # beside it (which left whole-trial markers unlabelled), yet a poor fit cannot buy a label by length
+        rows, cols = linear_sum_assignment(padded * np.log1p(span[todo, 1] - span[todo, 0] + 1)[:, None])
         for r, c in zip(rows, cols):
             if c < n_markers and cost[r, c] <= threshold:
                 take(todo[r], c, cost[r])
@@ -452,9 +459,61 @@ def assign_labels(costs: np.ndarray, fragments: Fragments, seeds: list[np.ndarra
 def label_confidence(row: np.ndarray, m: int, threshold: float) -> float:
     """How clearly label `m` wins in the cost `row` (0-1): 1 - its cost / the next one's, that
     next cost taken at most `threshold`."""
-    others = np.delete(row, m)
-    runner_up = min(threshold, others.min()) if len(others) else threshold
-    return float(np.clip(1 - row[m] / max(runner_up, 1e-9), 0, 1))
+    runner_up = min(threshold, row[:m].min(initial=np.inf), row[m + 1 :].min(initial=np.inf))
+    return float(min(max(1 - row[m] / max(runner_up, 1e-9), 0.0), 1.0))
+
+
+HAND_OVER = 3  # frames: a marker's new fragment may begin this many frames before its old one ends
+# (a ghost or a merged point beside the marker at the hand-over carries the old fragment on)
+
+
+def hand_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, estimates: np.ndarray,
+              reach: float, threshold: float) -> tuple[Fragments, Labelling, np.ndarray]:
+    """Give an unlabelled fragment its cheapest label (within `threshold`) where that label's
+    holders overlap it by at most `HAND_OVER` frames at its ends: those frames are cut from the
+    holders as new, unlabelled fragments. Without it a marker seen again a frame before its
+    last fragment ends stayed unlabelled for as long as it was seen. Returns the fragments, the
+    labelling and the `costs` (`fragment_costs` with `reach`) with the cut pieces added."""
+    ids, spans_, labels = fragments.ids.copy(), fragments.spans, labelling.labels.copy()
+    confidence = labelling.confidence.copy()
+    holder = _holders(ids, labels, costs.shape[1])
+    length = spans_[:, 1] - spans_[:, 0] + 1
+    n_fragments = len(labels)
+    best = np.argmin(costs, axis=1)
+    wanting = (labels < 0) & (length > 2 * HAND_OVER) & (costs[np.arange(len(labels)), best] <= threshold)
+    for g in sorted(np.flatnonzero(wanting), key=lambda g: -length[g]):
+        m = int(best[g])
+        a, b = spans_[g]
+        held = holder[a : b + 1, m]
+        inside = np.flatnonzero(held >= 0)
+        if not len(inside) or len(inside) > 2 * HAND_OVER:
+            continue
+        at_ends = (inside < HAND_OVER) | (inside >= len(held) - HAND_OVER)
+        if not at_ends.all():
+            continue
+        for frame in a + inside:  # each overlapping frame of a holder becomes a fragment of its own
+            slot = np.flatnonzero(ids[frame] == holder[frame, m])[0]
+            ids[frame, slot] = n_fragments
+            n_fragments += 1
+        holder[a : b + 1, m] = g
+        labels[g], confidence[g] = m, label_confidence(costs[g], m, threshold)
+    if n_fragments == len(labels):
+        return fragments, labelling, costs
+    cut = Fragments(fragments.points, ids, spans(ids))
+    new = np.arange(n_fragments) >= len(labels)
+    costs = np.vstack([costs, fragment_costs(cut, estimates, reach, new)[len(labels) :]])
+    grown = lambda values, fill: np.concatenate([values, np.full(n_fragments - len(labels), fill)])  # noqa: E731
+    return cut, Labelling(grown(labels, -1), grown(confidence, 0.0)), costs
+
+
+def _holders(ids: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
+    """The fragment holding each label in each frame `[F, M]` (-1: none)."""
+    holder = np.full((len(ids), n_markers), -1)
+    frames, slots = np.nonzero(ids >= 0)
+    f = ids[frames, slots]
+    keep = labels[f] >= 0
+    holder[frames[keep], labels[f[keep]]] = f[keep]
+    return holder
 
 
 # Swap repair (repair_swaps). Chosen by hand when it was written (commit 3064bcb), not tuned:
@@ -475,30 +534,50 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
     labels are swapped when that costs less than `clear` times as much.
     """
     labels, span = labelling.labels.copy(), fragments.spans
-    tracks = fragments.trajectories(labelling, estimates.shape[1])
+    # marker by marker `[M, F, 3]`: a pair's costs read two markers' frames in a row
+    tracks = _by_marker(fragments.trajectories(labelling, estimates.shape[1]))
+    expected = _by_marker(np.ascontiguousarray(estimates, dtype=np.float64))
     sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
     spread = np.median(np.sqrt(squared_distances(sample, sample)), axis=0)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
-        for block in overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b))):
-            start, stop = span[block, 0].min(), span[block, 1].max() + 1
-            direct, swapped = _pair_costs(tracks, estimates, a, b, start, stop)
-            if swapped < clear * direct:
-                labels[block] = np.where(labels[block] == a, b, a)
-                tracks[start:stop, [a, b]] = tracks[start:stop, [b, a]]
+        blocks = overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
+        if not blocks:
+            continue
+        members, first = np.concatenate(blocks), np.cumsum([0] + [len(block) for block in blocks[:-1]])
+        starts = np.minimum.reduceat(span[members, 0], first)
+        stops = np.maximum.reduceat(span[members, 1], first) + 1
+        direct, swapped = _pair_costs(tracks[a], tracks[b], expected[a], expected[b], starts, stops)
+        for i in np.flatnonzero(swapped < clear * direct):  # blocks never share frames: each on its own
+            labels[blocks[i]] = np.where(labels[blocks[i]] == a, b, a)
+            tracks[[a, b], starts[i] : stops[i]] = tracks[[b, a], starts[i] : stops[i]]
     return Labelling(labels, labelling.confidence)
 
 
 @njit(cache=True)
-def _pair_costs(tracks, estimates, a, b, start, stop):  # pragma: no cover - compiled
-    """Squared misfit of markers a and b's relative position to their estimates', as labelled and swapped."""
-    direct, swapped = 0.0, 0.0
-    for t in range(start, stop):
-        for k in range(3):
-            relative = tracks[t, a, k] - tracks[t, b, k]  # NaN where either is missing
-            expected = estimates[t, a, k] - estimates[t, b, k]
-            if not np.isnan(relative):
-                direct += (relative - expected) ** 2
-                swapped += (relative + expected) ** 2
+def _by_marker(values):  # pragma: no cover - compiled
+    """`values` `[F, M, 3]` marker by marker, `[M, F, 3]`, read in order (a third of the time of
+    numpy's transposed copy, which reads it in the order it writes)."""
+    out = np.empty((values.shape[1], values.shape[0], 3))
+    for t in range(values.shape[0]):
+        for m in range(values.shape[1]):
+            for k in range(3):
+                out[m, t, k] = values[t, m, k]
+    return out
+
+
+@njit(cache=True)
+def _pair_costs(track_a, track_b, expected_a, expected_b, starts, stops):  # pragma: no cover - compiled
+    """Squared misfit of markers a and b's relative position `[F, 3]` to their estimates', as
+    labelled and swapped, over the frames of each block (`starts`, `stops`)."""
+    direct, swapped = np.zeros(len(starts)), np.zeros(len(starts))
+    for i in range(len(starts)):
+        for t in range(starts[i], stops[i]):
+            for k in range(3):
+                relative = track_a[t, k] - track_b[t, k]  # NaN where either is missing
+                offset = expected_a[t, k] - expected_b[t, k]
+                if not np.isnan(relative):
+                    direct[i] += (relative - offset) ** 2
+                    swapped[i] += (relative + offset) ** 2
     return direct, swapped
 
 

@@ -6,8 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from autolabel import LabelOptions, Labeller, TrialError, read_trial, tracking
-from autolabel.fill import carried, fill_gaps, rigid_donors, rigid_fill, spline_fill, spline_frames
+from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, tracking
+from autolabel.fill import carried, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
 from autolabel.simulate import score, simulate_capture
@@ -90,6 +90,22 @@ def test_spline_bridges_a_gap_and_refuses_to_extrapolate(running):
     hidden = track.copy()
     hidden[:10] = np.nan
     assert spline_fill(hidden, 0, 10) is None
+
+
+def test_the_natural_spline_is_scipys_to_the_bit():
+    """Knots as spline_fill picks them (up to 10 on each side of a gap, some missing), so that
+    the tridiagonal solve meets both of its branches (with and without row interchanges)."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        gap = int(rng.integers(1, 40))
+        before = np.sort(rng.choice(np.arange(10), int(rng.integers(1, 11)), replace=False))
+        after = np.sort(rng.choice(np.arange(10 + gap, 20 + gap), int(rng.integers(1, 11)), replace=False))
+        x = np.concatenate([before, after]).astype(float)
+        y = rng.normal(0, 500, (len(x), 3))
+        at = np.arange(10, 10 + gap, dtype=float)
+        assert np.array_equal(natural_spline(x, y, at), CubicSpline(x, y, bc_type="natural")(at))
 
 
 def test_rigid_fill_follows_the_donors(running):
@@ -209,6 +225,68 @@ def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
     assert np.array_equal(kept.labels, true_labels)
 
 
+def test_a_cluster_labelled_in_a_cycle_is_put_back(model, running):
+    """A forearm plate's three labels given in a cycle over the whole trial: the capture's own
+    calibration, learned from those labels, accepts them; the training distances do not."""
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    a, b, c = (model.markers_.index(m) for m in ("RFAsuperior", "RFAradius", "RFAulna"))
+    cycled = np.select([true_labels == a, true_labels == b, true_labels == c], [b, c, a], true_labels)
+    options = LabelOptions()
+    costs = tracking.fragment_costs(fragments, estimates, options.reach)
+    decided = geometry.decide(fragments, tracking.Labelling(cycled, np.ones(len(cycled))), costs,
+                              model.geometry_, options.reject_cost)
+    in_cluster = np.isin(true_labels, (a, b, c))
+    assert in_cluster.sum() >= 3 and np.array_equal(decided.labels[in_cluster], true_labels[in_cluster])
+
+
+def test_an_arm_plate_labelled_the_other_way_round_is_put_back(model, running):
+    """RUA1 and RUA2 exchanged over a whole trial: the plate's handedness differs between the
+    training subjects, but RUA1 lies farther from the elbow than RUA2 on every one of them."""
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    a, b = model.markers_.index("RUA1"), model.markers_.index("RUA2")
+    swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
+    options = LabelOptions()
+    costs = tracking.fragment_costs(fragments, estimates, options.reach)
+    decided = geometry.decide(fragments, tracking.Labelling(swapped, np.ones(len(swapped))), costs,
+                              model.geometry_, options.reject_cost)
+    on_plate = np.isin(true_labels, (a, b))
+    assert on_plate.sum() >= 2 and np.array_equal(decided.labels[on_plate], true_labels[on_plate])
+
+
+@pytest.mark.parametrize("overlap, handed_over", [(2, True), (tracking.HAND_OVER + 3, False)])
+def test_a_marker_seen_again_before_its_old_fragment_ends_takes_its_label(overlap, handed_over):
+    """Marker 0's old fragment runs on `overlap` frames past the start of its new one (a ghost
+    beside it at the hand-over): the new one takes the label, the overlap is cut off the old one."""
+    frames = 100
+    estimates = np.zeros((frames, 2, 3))
+    estimates[:, 1] = 500.0
+    points = np.full((frames, 2, 3), np.nan)
+    start = 50
+    points[: start + overlap, 0] = 1.0  # the old fragment, labelled 0
+    points[start:, 1] = 2.0  # the new one, unlabelled: its cheapest label is 0, held by the old one at its start
+    ids = np.full((frames, 2), -1)
+    ids[: start + overlap, 0], ids[start:, 1] = 0, 1
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    costs = tracking.fragment_costs(fragments, estimates, 45.0)
+    labelling = tracking.Labelling(np.array([0, -1]), np.array([0.9, 0.0]))
+    cut, labelled, cut_costs = tracking.hand_over(fragments, labelling, costs, estimates, 45.0, 0.8)
+    trajectory = cut.trajectories(labelled, 2)[:, 0, 0]
+    if handed_over:
+        assert labelled.labels[:2].tolist() == [0, 0] and (labelled.labels[2:] == -1).all()
+        assert len(cut_costs) == len(labelled.labels) == 2 + overlap
+        assert (trajectory[:start] == 1.0).all() and (trajectory[start:] == 2.0).all()
+    else:
+        assert cut is fragments and labelled is labelling and cut_costs is costs
+
+
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     """A marker seen again after a gap, taken at first for a neighbour that is hidden then."""
     trial = running("subject04", 3)
@@ -235,7 +313,6 @@ def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, sp
                            .all(axis=1))[0])
         for f in range(len(span))
     ])
-
 
 
 @pytest.mark.parametrize("data_set, patterns, left_out, trial, extra, label, owner", [
