@@ -32,9 +32,9 @@ MOVE_FRAMES = 10  # fragments shorter than this are left to the calibrated check
 # An unlabelled fragment beside a label's holder for this share of the holder's frames contests
 # the label (`_contest`): ghosts live 0.1-0.5 s, beside fragments that mostly live longer.
 PERSISTENT = 0.5
-# ... and of the two, the one whose misfit is CLEAR times less wins. (On the shared trials as
-# recorded: R_TAM holding R_FAL 1.7 against R_FAL's 0.5, moved; RTH2 holding RTH1 2.2 against
-# RTH1's 2.2, left out; no true holder lost its label.)
+# ... unless the rival's misfit is CLEAR times the holder's. (On the shared trials as recorded:
+# RTH2 holding RTH1 2.2 against RTH1's 2.2, R_TAM holding R_FAL 1.7 against R_FAL's 0.5, both
+# left out; no true holder that fits lost its label.)
 CLEAR = 2.0
 
 
@@ -402,9 +402,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     that mirror a tetrahedron of known handedness, or that reverse the training `orders` of
     their distances to third markers, are swapped back; the labels of two or three
     mutual partners are exchanged among their fragments where that is clearly better; a label
-    that a persistent unlabelled point contests goes to whichever of the two keeps the distances
-    clearly better, or to neither (`_contest`); then the pairs are
-    calibrated to this subject, and a fragment whose label breaks them takes the one free label
+    that misfits, beside a persistent unlabelled point that fits it about as well or better, is
+    left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose label breaks them takes the one free label
     that fits, or none. Only labels the network finds plausible (among the `CANDIDATES` nearest,
     cost within `reject`) are considered. Where the geometry can judge a labelled fragment, its
     fit is the fragment's confidence.
@@ -572,16 +571,17 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
 
 
 def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> None:
-    """Settle the labels that an unlabelled fragment contests: one that the network finds
+    """Leave out the labels that an unlabelled fragment contests: one that the network finds
     plausible for a label and that lives beside the label's holder for at least PERSISTENT of
     the holder's frames (a marker the set lacks, left on all trial beside one it resembles).
-    Over their common frames, the `prior` distances decide, where the holder does not fit: the
-    rival takes the label when it fits and the holder costs CLEAR times as much; the label is
-    left out when the rival does not fit either, breaks no more than BAD, and the holder is not
-    CLEAR times better (wrong is worse than missing). A calibration from this capture's own
-    labels cannot judge: it learned the distances of whichever point held the label. Judged on
-    two partners or more: one distance cannot tell two points of a segment apart (a toe from a
-    fifth metatarsal head, by the heel)."""
+    Over their common frames, where the holder does not fit the `prior` distances and the rival
+    breaks them no more than BAD and is not CLEAR times worse, the label is left out: wrong is
+    worse than missing. The rival takes no label here: the prior's distances are those of other
+    subjects (on running subject02, whose upper-arm plate sits turned, its LUA2 fits LUA1
+    better than LUA1 does). A calibration from this capture's own labels cannot judge: it
+    learned the distances of whichever point held the label. Judged on two partners or more:
+    one distance cannot tell two points of a segment apart (a toe from a fifth metatarsal head,
+    by the heel)."""
     labels, span = state.labels, state.spans
     length = span[:, 1] - span[:, 0] + 1
     rivals = np.flatnonzero((labels < 0) & (length >= MOVE_FRAMES))
@@ -596,13 +596,8 @@ def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> 
                 rival, n_rival = state.misfit(g, m, prior, (f,), common)
                 if held <= GOOD or min(n_held, n_rival) < 2:
                     continue
-                if rival <= GOOD and held >= CLEAR * rival and state.free(g, m, f):
+                if rival <= BAD and rival < CLEAR * held:
                     state.move(f, -1)
-                    state.move(g, m)
-                elif rival <= BAD and rival < CLEAR * held:
-                    state.move(f, -1)
-            if labels[g] >= 0:
-                break
 
 
 def _relabel(state: Labelled, block: np.ndarray, labels: np.ndarray) -> None:
