@@ -416,11 +416,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
             _relabel(state, block, np.where(state.labels[block] == a, b, a))
-    orders = geometry.orders if subject is None else subject.orders
-    for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
-        members = np.flatnonzero((state.labels == a) | (state.labels == b))
-        for block in _reversed(state, orders, a, b, overlapping_blocks(state.spans, members)):
-            _relabel(state, block, np.where(state.labels[block] == a, b, a))
+    _unreverse(state, geometry.orders if subject is None else subject.orders)
     _unscramble(state, geometry, costs, plausible, _scaled_prior(state, geometry, subject))
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
@@ -609,26 +605,33 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
     return None
 
 
-def _reversed(state: Labelled, orders: np.ndarray, a: int, b: int, blocks: list[np.ndarray]) -> list[np.ndarray]:
-    """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
-    swapped: as labelled, at most FLIPPED of the `orders` between the two (which of them lies
-    farther from a third marker) hold, two orders at least, each judged on the majority of
+def _unreverse(state: Labelled, orders: np.ndarray) -> None:
+    """Swap two labels back in the blocks (fragments holding either, overlapping in time) where,
+    as labelled, at most FLIPPED of the `orders` between the two (which of them lies farther
+    from a third marker) hold, two orders at least, each judged on the majority of
     CALIBRATION_FRAMES spread over the capture where the two distances differ by ORDERED / 2
     or more (one third marker labelled wrong cannot swap the two)."""
-    pair = ((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a))
     n_frames = len(state.tracks)
     frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
-    gap = _order_gaps(state.tracks[frames], orders[pair])
-    judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
-    out = []
-    for block in blocks:
-        inside = (frames >= state.spans[block, 0].min()) & (frames <= state.spans[block, 1].max())
-        votes = judged[inside]
-        counted = votes.sum(axis=0) >= VOTES / 4  # orders judged on enough frames
-        holding = (np.where(votes, gap[inside] > 0, False).sum(axis=0) > votes.sum(axis=0) / 2)[counted]
-        if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
-            out.append(block)
-    return out
+
+    def tallies() -> np.ndarray:  # running sums over the frames of each order's judged frames, then of those it holds in
+        gap = _order_gaps(state.tracks[frames], orders)
+        judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
+        return np.cumsum(np.vstack([np.zeros((1, 2 * len(orders)), dtype=np.int64),
+                                    np.hstack([judged, judged & (gap > 0)])]), axis=0)
+
+    running = tallies()
+    for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
+        pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
+        for block in overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b))):
+            first = np.searchsorted(frames, state.spans[block, 0].min(), side="left")
+            last = np.searchsorted(frames, state.spans[block, 1].max(), side="right")
+            counts = running[last] - running[first]
+            votes, holds = counts[pair], counts[len(orders) + pair]
+            holding = (holds > votes / 2)[votes >= VOTES / 4]  # the orders judged on enough frames
+            if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
+                _relabel(state, block, np.where(state.labels[block] == a, b, a))
+                running = tallies()
 
 
 def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
