@@ -401,7 +401,9 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     fit is the fragment's confidence.
 
     With the `subject`'s own calibration (from its static trial), its distances stand in for the
-    training subjects' where labels move, and its handedness and orders for theirs. What finally unlabels a
+    training subjects' where labels move (not where labels are exchanged: a static pose's
+    forearm distances, off in movement, hid a forearm plate's exchange), and its handedness and
+    orders for theirs. What finally unlabels a
     fragment is the calibration on this capture's own frames: a static pose's distances, off by
     up to 40 mm in movement for some pairs, unlabelled good fragments (on running, 5 % of one
     trial's samples).
@@ -417,7 +419,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
         for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
             _relabel(state, block, np.where(state.labels[block] == a, b, a))
     _unreverse(state, geometry.orders if subject is None else subject.orders)
-    _unscramble(state, geometry, costs, plausible, _scaled_prior(state, geometry, subject))
+    _unscramble(state, geometry, costs, plausible, _scaled_prior(state, geometry, None))
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
