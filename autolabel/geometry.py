@@ -511,10 +511,8 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
                 prior: Reference) -> None:
     """Exchange the labels of two or three mutual partners (a segment's or a plate's markers)
     among the fragments holding them where another assignment of the same labels is clearly
-    better: it keeps the `prior` distances far better, or the network (`costs`) finds it twice
-    as good and the distances fit it as well. A cluster labelled in a cycle (ulna as radius,
-    radius as elbow, elbow as ulna) passes every check that follows, since the capture
-    calibrates itself on its own labels. Each new label must be plausible to the network."""
+    better (`_exchanged`). A cluster labelled in a cycle (ulna as radius, radius as elbow, elbow
+    as ulna) passes every check that follows, since the capture calibrates itself on its own labels."""
     n = len(geometry.partners)
     partnered = _partnered(geometry.partners)
     depends = partnered | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
@@ -531,41 +529,46 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
         if not doubted[members].any():
             continue
         for block in overlapping_blocks(state.spans, members):
-            if not doubted[block].any():
+            if not doubted[block].any() or len(set(state.labels[block].tolist())) < 2:
                 continue
-            labels, frames = state.labels[block].copy(), length[block].sum()
-            held = sorted(set(labels.tolist()))
-            if len(held) < 2:
-                continue
-            broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
-            network = length[block] @ costs[block, labels]
-            candidates = []  # (labels, whether the network finds them twice as good)
-            for order in permutations(held):  # the labels the block holds, exchanged among its fragments
-                exchanged = np.array([order[held.index(m)] for m in labels])
-                preferred = length[block] @ costs[block, exchanged] <= network / 2
-                if ((preferred or broken) and not (exchanged == labels).all()
-                        and all(m in plausible[f] for f, m in zip(block, exchanged))):
-                    candidates.append((exchanged, preferred))
-            if not candidates:
-                continue
-            lo, hi = state.spans[block, 0].min(), state.spans[block, 1].max()
-            near = (state.spans[:, 0] <= hi) & (state.spans[:, 1] >= lo) & (state.labels >= 0)
-            affected = np.flatnonzero(near & depends[np.maximum(state.labels, 0)][:, list(group)].any(axis=1))
-            in_block = np.isin(affected, block)
-            before = length[affected] @ own[affected]
-            best = None  # (the affected fragments' misfit, the labels)
-            for exchanged, preferred in candidates:
+            near = (state.spans[:, 0] <= state.spans[block, 1].max()) & (state.spans[:, 1] >= state.spans[block, 0].min())
+            affected = np.flatnonzero(near & (state.labels >= 0) & depends[np.maximum(state.labels, 0)][:, list(group)].any(axis=1))
+            exchanged = _exchanged(state, block, affected, own, costs, plausible, prior)
+            if exchanged is not None:
                 _relabel(state, block, exchanged)
-                after = np.array([state.misfit(int(f), int(state.labels[f]), prior)[0] for f in affected])
-                _relabel(state, block, labels)
-                cost = length[affected] @ after
-                fits = length[affected][in_block] @ after[in_block] <= GOOD * frames  # the block as exchanged
-                clearer = broken and before - cost >= BAD * frames
-                if fits and (clearer or preferred and cost <= before + GOOD * frames) and (best is None or cost < best[0]):
-                    best = (cost, exchanged)
-            if best is not None:
-                _relabel(state, block, best[1])
                 own, judged = state.own_misfits(state.labels, prior)
+
+
+def _exchanged(state: Labelled, block: np.ndarray, affected: np.ndarray, own: np.ndarray, costs: np.ndarray,
+               plausible: list[np.ndarray], prior: Reference) -> np.ndarray | None:
+    """The best exchange of the labels the fragments `block` hold, or None: the block as
+    exchanged fits the `prior` distances, and either its labels broke them and the exchange saves
+    the `affected` fragments (those whose misfits measure them) BAD per frame, or the network
+    (`costs`) finds it twice as good and the affected fragments fit about as well. `own`: the
+    fragments' misfits as labelled. Each new label must be plausible to the network."""
+    length = state.spans[:, 1] - state.spans[:, 0] + 1
+    labels, frames = state.labels[block].copy(), length[block].sum()
+    held = sorted(set(labels.tolist()))
+    broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
+    network = length[block] @ costs[block, labels]
+    before = length[affected] @ own[affected]
+    in_block = np.isin(affected, block)
+    best = None  # (the affected fragments' misfit, the labels)
+    for order in permutations(held):  # the labels the block holds, exchanged among its fragments
+        exchanged = np.array([order[held.index(m)] for m in labels])
+        preferred = length[block] @ costs[block, exchanged] <= network / 2
+        if (not (preferred or broken) or (exchanged == labels).all()
+                or not all(m in plausible[f] for f, m in zip(block, exchanged))):
+            continue
+        _relabel(state, block, exchanged)
+        after = np.array([state.misfit(int(f), int(state.labels[f]), prior)[0] for f in affected])
+        _relabel(state, block, labels)
+        cost = length[affected] @ after
+        fits = length[affected][in_block] @ after[in_block] <= GOOD * frames
+        clearer = broken and before - cost >= BAD * frames
+        if fits and (clearer or preferred and cost <= before + GOOD * frames) and (best is None or cost < best[0]):
+            best = (cost, exchanged)
+    return None if best is None else best[1]
 
 
 def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> None:
