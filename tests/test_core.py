@@ -25,6 +25,16 @@ def model(running):
     return Labeller(epochs=40, seed=1).fit(trials)
 
 
+@pytest.fixture(scope="module")
+def tracked(model, running):
+    """A simulated capture of an unseen subject's run as fragments, the network's estimates, and
+    each fragment's true label."""
+    capture, truth = simulate_capture(running("subject04", 4), model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    return fragments, estimates, _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+
+
 def test_rotation_is_proper_and_turns_the_same_way_for_every_vertical_axis():
     for vertical in range(3):
         w = rotation(vertical, 0.4)
@@ -210,12 +220,8 @@ def test_fragments_below_the_confidence_floor_stay_unlabelled(model, running):
     assert len(strict_report["fragments"]) < len(report["fragments"])
 
 
-def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
-    trial = running("subject04", 4)
-    capture, truth = simulate_capture(trial, model.markers_, seed=10)
-    estimates, _ = model.estimate(capture.points, 1)
-    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
-    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+def test_a_swap_of_neighbouring_markers_is_repaired(model, tracked):
+    fragments, estimates, true_labels = tracked
     a, b = model.markers_.index("RTB2"), model.markers_.index("RTB3")
     swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
     unsure = np.zeros(len(true_labels))
@@ -225,14 +231,10 @@ def test_a_swap_of_neighbouring_markers_is_repaired(model, running):
     assert np.array_equal(kept.labels, true_labels)
 
 
-def test_a_cluster_labelled_in_a_cycle_is_put_back(model, running):
+def test_a_cluster_labelled_in_a_cycle_is_put_back(model, tracked):
     """A forearm plate's three labels given in a cycle over the whole trial: the capture's own
     calibration, learned from those labels, accepts them; the training distances do not."""
-    trial = running("subject04", 4)
-    capture, truth = simulate_capture(trial, model.markers_, seed=10)
-    estimates, _ = model.estimate(capture.points, 1)
-    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
-    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    fragments, estimates, true_labels = tracked
     a, b, c = (model.markers_.index(m) for m in ("RFAsuperior", "RFAradius", "RFAulna"))
     cycled = np.select([true_labels == a, true_labels == b, true_labels == c], [b, c, a], true_labels)
     options = LabelOptions()
@@ -243,14 +245,10 @@ def test_a_cluster_labelled_in_a_cycle_is_put_back(model, running):
     assert in_cluster.sum() >= 3 and np.array_equal(decided.labels[in_cluster], true_labels[in_cluster])
 
 
-def test_an_arm_plate_labelled_the_other_way_round_is_put_back(model, running):
+def test_an_arm_plate_labelled_the_other_way_round_is_put_back(model, tracked):
     """RUA1 and RUA2 exchanged over a whole trial: the plate's handedness differs between the
     training subjects, but RUA1 lies farther from the elbow than RUA2 on every one of them."""
-    trial = running("subject04", 4)
-    capture, truth = simulate_capture(trial, model.markers_, seed=10)
-    estimates, _ = model.estimate(capture.points, 1)
-    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
-    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    fragments, estimates, true_labels = tracked
     a, b = model.markers_.index("RUA1"), model.markers_.index("RUA2")
     swapped = np.where(true_labels == a, b, np.where(true_labels == b, a, true_labels))
     options = LabelOptions()
