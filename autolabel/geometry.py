@@ -529,37 +529,40 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
         if not doubted[members].any():
             continue
         for block in overlapping_blocks(state.spans, members):
-            if not doubted[block].any() or len(set(state.labels[block].tolist())) < 2:
+            if not doubted[block].any():
                 continue
-            near = (state.spans[:, 0] <= state.spans[block, 1].max()) & (state.spans[:, 1] >= state.spans[block, 0].min())
-            affected = np.flatnonzero(near & (state.labels >= 0) & depends[np.maximum(state.labels, 0)][:, list(group)].any(axis=1))
-            exchanged = _exchanged(state, block, affected, own, costs, plausible, prior)
+            exchanged = _exchanged(state, block, length, depends[:, list(group)].any(axis=1), own, costs, plausible, prior)
             if exchanged is not None:
                 _relabel(state, block, exchanged)
                 own, judged = state.own_misfits(state.labels, prior)
 
 
-def _exchanged(state: Labelled, block: np.ndarray, affected: np.ndarray, own: np.ndarray, costs: np.ndarray,
-               plausible: list[np.ndarray], prior: Reference) -> np.ndarray | None:
+def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring: np.ndarray, own: np.ndarray,
+               costs: np.ndarray, plausible: list[np.ndarray], prior: Reference) -> np.ndarray | None:
     """The best exchange of the labels the fragments `block` hold, or None: the block as
     exchanged fits the `prior` distances, and either its labels broke them and the exchange saves
-    the `affected` fragments (those whose misfits measure them) BAD per frame, or the network
-    (`costs`) finds it twice as good and the affected fragments fit about as well. `own`: the
-    fragments' misfits as labelled. Each new label must be plausible to the network."""
-    length = state.spans[:, 1] - state.spans[:, 0] + 1
+    the affected fragments (those of the labels `measuring` `[M]` them, in the block's time)
+    BAD per frame, or the network (`costs`) finds it twice as good and the affected fragments
+    fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
+    plausible to the network. `length`: every fragment's."""
     labels, frames = state.labels[block].copy(), length[block].sum()
     held = sorted(set(labels.tolist()))
     broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
     network = length[block] @ costs[block, labels]
-    before = length[affected] @ own[affected]
-    in_block = np.isin(affected, block)
-    best = None  # (the affected fragments' misfit, the labels)
+    candidates = []  # (labels, whether the network finds them twice as good)
     for order in permutations(held):  # the labels the block holds, exchanged among its fragments
         exchanged = np.array([order[held.index(m)] for m in labels])
         preferred = length[block] @ costs[block, exchanged] <= network / 2
-        if (not (preferred or broken) or (exchanged == labels).all()
-                or not all(m in plausible[f] for f, m in zip(block, exchanged))):
-            continue
+        if ((preferred or broken) and not (exchanged == labels).all()
+                and all(m in plausible[f] for f, m in zip(block, exchanged))):
+            candidates.append((exchanged, preferred))
+    if not candidates:
+        return None
+    near = (state.spans[:, 0] <= state.spans[block, 1].max()) & (state.spans[:, 1] >= state.spans[block, 0].min())
+    affected = np.flatnonzero(near & (state.labels >= 0) & measuring[np.maximum(state.labels, 0)])
+    before, in_block = length[affected] @ own[affected], np.isin(affected, block)
+    best = None  # (the affected fragments' misfit, the labels)
+    for exchanged, preferred in candidates:
         _relabel(state, block, exchanged)
         after = np.array([state.misfit(int(f), int(state.labels[f]), prior)[0] for f in affected])
         _relabel(state, block, labels)
@@ -668,9 +671,10 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> None:
     running = tallies()
     for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
         pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
-        for block in overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b))):
-            first = np.searchsorted(frames, state.spans[block, 0].min(), side="left")
-            last = np.searchsorted(frames, state.spans[block, 1].max(), side="right")
+        blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
+        firsts = np.searchsorted(frames, [state.spans[block, 0].min() for block in blocks], side="left")
+        lasts = np.searchsorted(frames, [state.spans[block, 1].max() for block in blocks], side="right")
+        for block, first, last in zip(blocks, firsts, lasts):
             counts = running[last] - running[first]
             votes, holds = counts[pair], counts[len(orders) + pair]
             holding = (holds > votes / 2)[votes >= VOTES / 4]  # the orders judged on enough frames

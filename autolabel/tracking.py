@@ -474,46 +474,34 @@ def hand_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, est
     holders as new, unlabelled fragments. Without it a marker seen again a frame before its
     last fragment ends stayed unlabelled for as long as it was seen. Returns the fragments, the
     labelling and the `costs` (`fragment_costs` with `reach`) with the cut pieces added."""
-    ids, spans_, labels = fragments.ids.copy(), fragments.spans, labelling.labels.copy()
-    confidence = labelling.confidence.copy()
-    holder = _holders(ids, labels, costs.shape[1])
+    ids, spans_, n_fragments = fragments.ids.copy(), fragments.spans, len(labelling.labels)
     length = spans_[:, 1] - spans_[:, 0] + 1
-    n_fragments = len(labels)
     best = np.argmin(costs, axis=1)
-    wanting = (labels < 0) & (length > 2 * HAND_OVER) & (costs[np.arange(len(labels)), best] <= threshold)
+    wanting = (labelling.labels < 0) & (length > 2 * HAND_OVER) & (costs[np.arange(n_fragments), best] <= threshold)
+    # room for the cut pieces (unlabelled): at most 2 HAND_OVER frames of holders per fragment handed over
+    labels = np.concatenate([labelling.labels, np.full(int(wanting.sum()) * 2 * HAND_OVER, -1)])
+    confidence = labelling.confidence.copy()
+    cuts = n_fragments
     for g in sorted(np.flatnonzero(wanting), key=lambda g: -length[g]):
         m = int(best[g])
         a, b = spans_[g]
-        held = holder[a : b + 1, m]
-        inside = np.flatnonzero(held >= 0)
+        window = ids[a : b + 1]
+        held = (window >= 0) & (labels[np.maximum(window, 0)] == m)  # [frames, slots]: the points holding m
+        inside = np.flatnonzero(held.any(axis=1))
         if not len(inside) or len(inside) > 2 * HAND_OVER:
             continue
-        at_ends = (inside < HAND_OVER) | (inside >= len(held) - HAND_OVER)
-        if not at_ends.all():
+        if not ((inside < HAND_OVER) | (inside >= len(window) - HAND_OVER)).all():
             continue
-        for frame in a + inside:  # each overlapping frame of a holder becomes a fragment of its own
-            slot = np.flatnonzero(ids[frame] == holder[frame, m])[0]
-            ids[frame, slot] = n_fragments
-            n_fragments += 1
-        holder[a : b + 1, m] = g
+        for frame in inside:  # each overlapping frame of a holder becomes a fragment of its own
+            window[frame, np.flatnonzero(held[frame])[0]] = cuts
+            cuts += 1
         labels[g], confidence[g] = m, label_confidence(costs[g], m, threshold)
-    if n_fragments == len(labels):
+    if cuts == n_fragments:
         return fragments, labelling, costs
     cut = Fragments(fragments.points, ids, spans(ids))
-    new = np.arange(n_fragments) >= len(labels)
-    costs = np.vstack([costs, fragment_costs(cut, estimates, reach, new)[len(labels) :]])
-    grown = lambda values, fill: np.concatenate([values, np.full(n_fragments - len(labels), fill)])  # noqa: E731
-    return cut, Labelling(grown(labels, -1), grown(confidence, 0.0)), costs
-
-
-def _holders(ids: np.ndarray, labels: np.ndarray, n_markers: int) -> np.ndarray:
-    """The fragment holding each label in each frame `[F, M]` (-1: none)."""
-    holder = np.full((len(ids), n_markers), -1)
-    frames, slots = np.nonzero(ids >= 0)
-    f = ids[frames, slots]
-    keep = labels[f] >= 0
-    holder[frames[keep], labels[f[keep]]] = f[keep]
-    return holder
+    new = np.arange(cuts) >= n_fragments
+    costs = np.vstack([costs, fragment_costs(cut, estimates, reach, new)[n_fragments:]])
+    return cut, Labelling(labels[:cuts], np.concatenate([confidence, np.zeros(cuts - n_fragments)])), costs
 
 
 # Swap repair (repair_swaps). Chosen by hand when it was written (commit 3064bcb), not tuned:
