@@ -109,8 +109,10 @@ def _ordered(means: np.ndarray, rigid: np.ndarray) -> np.ndarray:
     ORDERED or more in every training trial (`means` `[trials, M, M]`, two trials at least)."""
     if len(means) < 2:
         return np.zeros((0, 3), dtype=np.int64)
-    farther = np.all(means[:, :, None, :] - means[:, None, :, :] >= ORDERED, axis=0)  # [a, b, c]
-    a, b, c = np.nonzero(farther & rigid[:, :, None] & rigid[:, None, :] & rigid[None, :, :])
+    least = np.full((means.shape[1],) * 3, np.inf)  # [a, b, c]: the least of d(a, c) - d(b, c) over the trials
+    for mean in means:  # trial by trial: [M, M, M] at a time, whatever the number of trials
+        least = np.minimum(least, mean[:, None, :] - mean[None, :, :])  # NaN (a marker a trial lacks) stays
+    a, b, c = np.nonzero((least >= ORDERED) & rigid[:, :, None] & rigid[:, None, :] & rigid[None, :, :])
     return np.stack([a, b, c], axis=1).astype(np.int64)
 
 
@@ -221,31 +223,32 @@ STATIC_HANDED = 0.3
 
 def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     """The subject's `Calibration` from its labelled trajectories `[F, M, 3]`: the calibrated
-    steady pairs (`calibrate`, with the tolerance of a new subject's movement), and every
-    tetrahedron of mutual partners whose handedness is clear in this trial. None when the
+    steady pairs (`calibrate`, with the tolerance of a new subject's movement), every
+    tetrahedron of mutual partners whose handedness is clear in this trial, and the training
+    orders that hold in it by ORDERED / 2 or more. None when the
     labelling itself breaks the training subjects' distances (`STATIC_MISFIT`): a calibration
     from wrong labels would spread them."""
     if shape_misfit(geometry, tracks) > STATIC_MISFIT:
         return None
     partners = geometry.partners
     fits, prior = _fits_prior(geometry, tracks)
-    mutual = _partnered(partners) & _partnered(partners).T
+    partnered = _partnered(partners)
+    mutual = partnered & partnered.T
+    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
     found = {tuple(sorted((m, int(b), int(c), int(d))))
              for m, row in enumerate(partners) for b, c, d in combinations(row[row >= 0], 3)
              if mutual[b, c] and mutual[b, d] and mutual[c, d]}
     tetrahedra = np.array(sorted(found), dtype=np.int64).reshape(-1, 4)
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra never seen whole: all NaN
-        median = np.nanmedian(volumes(tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)], tetrahedra), axis=0)
+        warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra and orders never seen whole: all NaN
+        median = np.nanmedian(volumes(sample, tetrahedra), axis=0)
+        held = np.nanmedian(_order_gaps(sample, geometry.orders), axis=0)
     clear = (np.abs(np.nan_to_num(median)) >= STATIC_HANDED) & fits[tetrahedra].all(axis=1)
     own = calibrate(geometry, tracks)  # a static pose barely moves: its spread says little of a movement's
     steady = ~np.isnan(own.distance) & (geometry.within <= STATIC_STEADY) & fits[:, None] & fits[np.maximum(partners, 0)]
     steady &= np.abs(own.distance - prior.distance) <= 2 * prior.tolerance  # narrows the prior, never overrules it
     reference = Reference(partners, np.where(steady, own.distance, np.nan),
                           np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # orders never seen whole: all NaN
-        held = np.nanmedian(_order_gaps(tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)], geometry.orders), axis=0)
     return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64),
                        geometry.orders[held >= ORDERED / 2])
 
