@@ -9,7 +9,11 @@ distances scaled to this subject (the segment geometry), which alone judge a sub
 Two labels are reported as swapped over the frames in which exchanging them mends the distances
 of both to their partners: a whole-trial swap shows as the trial's distances matching the other
 label's in the subject's other trials, a swap over part of a trial as distance breaks that the
-exchange mends. Swaps found are undone in the references and every trial is audited again.
+exchange mends. Swaps found are undone in the references and every trial is audited again. Then, subject by
+subject, a cluster labelled as its own mirror image (a plate's front and back, whose distances
+are nearly the same either way) shows as tetrahedra of rigid markers whose handedness is the
+opposite of the subject's other trials: a plate cannot turn into its mirror image. The labels
+are reported swapped in the pairs that restore the handedness and keep the distances.
 """
 from __future__ import annotations
 
@@ -17,12 +21,13 @@ import dataclasses
 
 import warnings
 from dataclasses import dataclass
+from itertools import combinations
 from typing import TypedDict
 
 import numpy as np
 from numba import njit
 
-from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn
+from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn, volumes
 from autolabel.intervals import runs
 from autolabel.trial import Trial
 
@@ -41,6 +46,10 @@ SCREENED = 100  # frames, at most, on which the candidates for a suspect's other
 CANDIDATES = 4  # labels tried as the other of a pair, those that fit the breaking label's place best
 PASSES = 3  # audits of every trial at most, each against the others as corrected by the one before
 SAME_SUBJECT = 3.0  # mm added to the within-trial spread when the subject's other trials are the reference
+MIRROR_VOLUME = 0.02  # a tetrahedron's handedness counts where its median normalised volume is at least this
+# (a thigh plate with its knee marker: 0.03-0.07 on opencap subjectA)
+MIRROR_AGREED = 0.75  # ... and at least this share of the subject's other trials that count (three or more) agree on it
+MIRROR_DISTANCE = 5.0  # mm: the swapped labels keep the subject's distances, each pair's median within this
 
 
 class Finding(TypedDict):
@@ -95,9 +104,83 @@ def audit(trials: list[Trial]) -> list[Finding]:
             found.append(_swaps(points[i], reference, geometric if same else None))
         if _pairs(found) == _pairs(before):
             break
-    return [Finding(trial=trial.name, labels=[markers[swap.a], markers[swap.b]], start=swap.start,
-                    stop=swap.stop, evidence=_evidence(markers, swap, subjects[i], subjects.count(subjects[i]) > 1))
-            for i, trial in enumerate(trials) for swap in found[i]]
+    findings = [Finding(trial=trial.name, labels=[markers[swap.a], markers[swap.b]], start=swap.start,
+                        stop=swap.stop, evidence=_evidence(markers, swap, subjects[i], subjects.count(subjects[i]) > 1))
+                for i, trial in enumerate(trials) for swap in found[i]]
+    corrected = [_exchange(p, swaps) for p, swaps in zip(points, found)]
+    for i, pairs in enumerate(_mirrors(corrected, subjects, geometry)):
+        for a, b, evidence in pairs:
+            findings.append(Finding(trial=trials[i].name, labels=[markers[a], markers[b]], start=0,
+                                    stop=len(points[i]), evidence=evidence))
+    return findings
+
+
+def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) -> list[list[tuple[int, int, str]]]:
+    """Per trial, the label pairs (a, b, evidence) of clusters labelled as their mirror image:
+    the swaps, within the markers of the tetrahedra whose handedness is the opposite of the
+    subject's other trials, that give every tetrahedron among those markers the handedness of
+    the others and keep the distances of the rigid pairs among them (`MIRROR_DISTANCE`)."""
+    partnered = np.zeros((len(geometry.partners),) * 2, dtype=bool)
+    for m, row in enumerate(geometry.partners):
+        partnered[m, row[row >= 0]] = True
+    mutual = partnered & partnered.T
+    tetrahedra = np.array([q for q in combinations(range(len(mutual)), 4)
+                           if all(mutual[a, b] for a, b in combinations(q, 2))], dtype=np.int64).reshape(-1, 4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # markers a trial lacks
+        handedness = np.array([np.nanmedian(volumes(p[:: max(1, len(p) // SAMPLE)], tetrahedra), axis=0)
+                               for p in points]).reshape(len(points), len(tetrahedra))
+        distances = [np.nanmedian(np.linalg.norm(p[:: max(1, len(p) // SAMPLE), :, None]
+                                                 - p[:: max(1, len(p) // SAMPLE), None], axis=-1), axis=0) for p in points]
+    clear = np.abs(np.nan_to_num(handedness)) >= MIRROR_VOLUME
+    sign = np.sign(np.nan_to_num(handedness)) * clear
+    out: list[list[tuple[int, int, str]]] = []
+    for i, subject in enumerate(subjects):
+        others = [j for j in range(len(points)) if j != i and subjects[j] == subject]
+        counted, votes = clear[others].sum(axis=0), sign[others].sum(axis=0)
+        majority = (counted + np.abs(votes)) / 2  # the trials of the more common handedness
+        agreed = (counted >= 3) & (majority >= MIRROR_AGREED * counted)
+        expected = np.sign(votes) * agreed
+        odd = agreed & clear[i] & (sign[i] == -expected)
+        found: list[tuple[int, int, str]] = []
+        if odd.any():
+            near = np.isin(tetrahedra, tetrahedra[odd].ravel()).sum(axis=1) >= 3  # and those sharing a face with them
+            cluster = sorted(set(tetrahedra[near].ravel().tolist()))
+            typical = np.nanmedian([distances[j] for j in others], axis=0)
+            swaps = _mirror_swaps(points[i], cluster, tetrahedra, expected, mutual, typical)
+            evidence = (f"the handedness of {int(odd.sum())} tetrahedra of rigid markers is the opposite of subject "
+                        f"{subject}'s other trials (a plate cannot turn into its mirror image); swapped, it agrees "
+                        f"and the distances keep within {MIRROR_DISTANCE:.0f} mm of those trials'")
+            found = [(a, b, evidence) for a, b in swaps]
+        out.append(found)
+    return out
+
+
+def _mirror_swaps(points: np.ndarray, cluster: list[int], tetrahedra: np.ndarray, expected: np.ndarray,
+                  mutual: np.ndarray, typical: np.ndarray) -> list[tuple[int, int]]:
+    """The fewest disjoint swaps among the `cluster`'s labels after which every tetrahedron of
+    its markers has the `expected` handedness (where known) and every rigid pair among them
+    keeps the `typical` distance within MIRROR_DISTANCE; none if no such swaps exist."""
+    inside = np.isin(tetrahedra, cluster).all(axis=1) & (expected != 0)
+    pairs = [(a, b) for a, b in combinations(cluster, 2)]
+    sample = points[:: max(1, len(points) // SAMPLE)]
+    for n in range(1, len(cluster) // 2 + 1):
+        for swaps in combinations(pairs, n):
+            if len({m for pair in swaps for m in pair}) < 2 * n:
+                continue  # not disjoint
+            order = np.arange(points.shape[1])
+            for a, b in swaps:
+                order[a], order[b] = b, a
+            swapped = sample[:, order]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                hand = np.sign(np.nanmedian(volumes(swapped, tetrahedra[inside]), axis=0))
+                d = np.nanmedian(np.linalg.norm(swapped[:, cluster, None] - swapped[:, None, cluster], axis=-1), axis=0)
+            rigid = mutual[np.ix_(cluster, cluster)]
+            off = np.abs(d - typical[np.ix_(cluster, cluster)])[rigid]
+            if (hand == expected[inside]).all() and np.nanmax(off, initial=0.0) <= MIRROR_DISTANCE:
+                return [(int(a), int(b)) for a, b in swaps]
+    return []
 
 
 def corrected(trial: Trial, findings: list[Finding]) -> Trial:

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from autolabel import read_trial, write_trial
-from autolabel.audit import audit
+from autolabel.audit import audit, corrected
 from tests.test_cli import autolabel
 
 WALKING = ["2014001/2014001_C4_05.c3d", "2014001/2014001_C5_01.c3d",
@@ -50,6 +50,25 @@ def test_the_known_whole_trial_swap_of_the_walking_data_is_found(data, walking):
     findings = audit(own + walking)
     assert [(f["trial"], sorted(f["labels"]), f["start"], f["stop"]) for f in findings] == [
         ("2014007_C4_04.c3d", ["SJN", "SXS"], 0, own[0].n_frames)]
+
+
+def test_a_plate_labelled_as_its_mirror_image_is_found(data):
+    """The left thigh plate of opencap subjectA is labelled as its mirror image in walking1 and
+    walking3 (L_thigh1/L_thigh3 and L_thigh2/L_thigh4: the distances hardly change, the handedness
+    does); a copy of walking2 mirrored the same way is found too, and the mended trials agree."""
+    folder = data / "opencap-lab-activities" / "subjectA"
+    trials = [dataclasses.replace(read_trial(path), subject="subjectA") for path in sorted(folder.glob("walking*.trc"))]
+    plain = next(t for t in trials if t.name.endswith("walking2.trc"))
+    copy = swapped(swapped(plain, "L_thigh1", "L_thigh3", 0, plain.n_frames, "mirrored.trc"),
+                   "L_thigh2", "L_thigh4", 0, plain.n_frames, "mirrored.trc")
+    findings = audit([copy, *trials])
+    mirrored = {(f["trial"].split("/")[-1], tuple(f["labels"]), f["start"], f["stop"]) for f in findings
+                if "handedness" in f["evidence"]}
+    expected = {(name, pair, 0, n) for name, n in [("mirrored.trc", plain.n_frames)]
+                + [(t.name.split("/")[-1], t.n_frames) for t in trials if t.name.endswith(("walking1.trc", "walking3.trc"))]
+                for pair in [("L_thigh1", "L_thigh3"), ("L_thigh2", "L_thigh4")]}
+    assert mirrored == expected
+    assert audit([corrected(t, findings) for t in [copy, *trials]]) == []  # r_thigh3/r_thigh5 swapped in walkingTO1, 2, 4
 
 
 def test_the_command_prints_the_findings_per_trial_and_exits_0(data, walking, tmp_path):
