@@ -26,6 +26,7 @@ FRAMES_JUDGED = 40  # frames, spread over a fragment, on which its distances are
 CALIBRATION_FRAMES = 500  # frames, spread over a capture, that calibrate its pairs and judge handedness
 HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume is at least this
 FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahedra keep their handedness
+SWAP_PASSES = 3  # passes of the handedness and order swaps, at most
 VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
 CANDIDATES = 4  # labels a fragment is judged for: those the network finds nearest
 MOVE_FRAMES = 10  # fragments shorter than this are left to the calibrated check (ghosts, mostly)
@@ -224,8 +225,8 @@ STATIC_HANDED = 0.3
 def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     """The subject's `Calibration` from its labelled trajectories `[F, M, 3]`: the calibrated
     steady pairs (`calibrate`, with the tolerance of a new subject's movement), every
-    tetrahedron of mutual partners whose handedness is clear in this trial, and the training
-    orders that hold in it by ORDERED / 2 or more. None when the
+    tetrahedron of mutual partners whose handedness is clear in this trial (and the training's
+    that it does not turn), and the training orders that hold in it by ORDERED / 2 or more. None when the
     labelling itself breaks the training subjects' distances (`STATIC_MISFIT`): a calibration
     from wrong labels would spread them."""
     if shape_misfit(geometry, tracks) > STATIC_MISFIT:
@@ -249,8 +250,20 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     steady &= np.abs(own.distance - prior.distance) <= 2 * prior.tolerance  # narrows the prior, never overrules it
     reference = Reference(partners, np.where(steady, own.distance, np.nan),
                           np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
-    return Calibration(reference, tetrahedra[clear], np.sign(median[clear]).astype(np.int64),
+    # and the training's tetrahedra that this trial does not turn (too flat here to count on their own)
+    kept = ~np.isin(_keys(geometry.tetrahedra), _keys(tetrahedra[clear]))
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        turned = np.nanmedian(volumes(sample, geometry.tetrahedra), axis=0) * geometry.handedness < 0
+    kept &= ~turned
+    return Calibration(reference, np.concatenate([tetrahedra[clear], geometry.tetrahedra[kept]]),
+                       np.concatenate([np.sign(median[clear]).astype(np.int64), geometry.handedness[kept]]),
                        geometry.orders[held >= ORDERED / 2])
+
+
+def _keys(tetrahedra: np.ndarray) -> np.ndarray:
+    """One integer per tetrahedron `[T, 4]` (sorted marker indices), to compare sets of them."""
+    return (tetrahedra.astype(np.int64) * np.array([1 << 48, 1 << 32, 1 << 16, 1])).sum(axis=1)
 
 
 def _partnered(partners: np.ndarray) -> np.ndarray:
@@ -425,11 +438,10 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     _follow_prior(state, geometry, plausible, subject)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
-    for a, b in _handed_pairs(handed[0]):
-        members = np.flatnonzero((state.labels == a) | (state.labels == b))
-        for block in _mirrored(state, *handed, a, b, overlapping_blocks(state.spans, members)):
-            _relabel(state, block, np.where(state.labels[block] == a, b, a))
-    _unreverse(state, geometry.orders if subject is None else subject.orders)
+    orders = geometry.orders if subject is None else subject.orders
+    for _ in range(SWAP_PASSES):  # an order's swap can leave a tetrahedron mirrored, and the other way round
+        if not (_unmirror(state, *handed, orders) | _unreverse(state, orders)):
+            break
     prior = _scaled_prior(state, geometry, None)
     _unscramble(state, geometry, costs, plausible, prior)
     _contest(state, plausible, prior)
@@ -656,7 +668,7 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
     return None
 
 
-def _unreverse(state: Labelled, orders: np.ndarray) -> None:
+def _unreverse(state: Labelled, orders: np.ndarray) -> bool:
     """Swap two labels back in the blocks (fragments holding either, overlapping in time) where,
     as labelled, at most FLIPPED of the `orders` between the two (which of them lies farther
     from a third marker) hold, two orders at least, each judged on the majority of
@@ -671,7 +683,7 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> None:
         return np.cumsum(np.vstack([np.zeros((1, 2 * len(orders)), dtype=np.int64),
                                     np.hstack([judged, judged & (gap > 0)])]), axis=0)
 
-    running = tallies()
+    running, swapped = tallies(), False
     for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
         pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
@@ -684,6 +696,8 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> None:
             if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
                 _relabel(state, block, np.where(state.labels[block] == a, b, a))
                 running = tallies()
+                swapped = True
+    return swapped
 
 
 def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
@@ -692,6 +706,33 @@ def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
     farther, nearer, third = orders.T
     return (np.linalg.norm(tracks[:, farther] - tracks[:, third], axis=-1)
             - np.linalg.norm(tracks[:, nearer] - tracks[:, third], axis=-1))
+
+
+def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, orders: np.ndarray) -> bool:
+    """Swap two labels back in the blocks where they mirror a tetrahedron (`_mirrored`), unless
+    the `orders` between the two hold there (any swap within a tetrahedron restores its handedness:
+    the orders tell the wrong pair); whether any were swapped."""
+    swapped = False
+    for a, b in _handed_pairs(tetrahedra):
+        members = np.flatnonzero((state.labels == a) | (state.labels == b))
+        for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members)):
+            if not _orders_hold(state, orders, a, b, block):
+                _relabel(state, block, np.where(state.labels[block] == a, b, a))
+                swapped = True
+    return swapped
+
+
+def _orders_hold(state: Labelled, orders: np.ndarray, a: int, b: int, block: np.ndarray) -> bool:
+    """Whether most of the `orders` between labels a and b, two at least, hold over the block's
+    frames as labelled (each judged as in `_unreverse`)."""
+    pair = orders[((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a))]
+    start, stop = state.spans[block, 0].min(), state.spans[block, 1].max() + 1
+    frames = np.unique(np.linspace(start, stop - 1, min(stop - start, CALIBRATION_FRAMES)).astype(int))
+    gap = _order_gaps(state.tracks[frames], pair)
+    judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
+    votes = judged.sum(axis=0)
+    holding = ((judged & (gap > 0)).sum(axis=0) > votes / 2)[votes >= VOTES / 4]
+    return len(holding) >= 2 and holding.mean() > 1 - FLIPPED
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:

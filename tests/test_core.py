@@ -259,6 +259,25 @@ def test_an_arm_plate_labelled_the_other_way_round_is_put_back(model, tracked):
     assert on_plate.sum() >= 2 and np.array_equal(decided.labels[on_plate], true_labels[on_plate])
 
 
+def test_an_elbow_and_forearm_labelled_in_a_cycle_are_put_back(model, tracked):
+    """The five labels of the left elbow and forearm given one along (LLEL on LMEL, LMEL on
+    LFAsuperior, LFAsuperior on LFAradius, LFAradius on LFAulna, LFAulna on LLEL): the swaps that
+    the distance orders call for leave tetrahedra mirrored, and the other way round, so the two
+    are judged again in turn; a tetrahedron's swap is not one that the orders between the two
+    refuse (any swap within it restores its handedness). Running subject08's Run_5 kept LLEL and
+    LMEL exchanged for the whole trial before."""
+    fragments, estimates, true_labels = tracked
+    group = [model.markers_.index(m) for m in ("LLEL", "LMEL", "LFAsuperior", "LFAradius", "LFAulna")]
+    given = dict(zip(group, [group[4], group[0], group[1], group[2], group[3]]))  # each true marker's label
+    cycled = np.array([given.get(int(m), int(m)) for m in true_labels])
+    options = LabelOptions()
+    costs = tracking.fragment_costs(fragments, estimates, options.reach)
+    decided = geometry.decide(fragments, tracking.Labelling(cycled, np.ones(len(cycled))), costs,
+                              model.geometry_, options.reject_cost)
+    in_group = np.isin(true_labels, group)
+    assert in_group.sum() >= 5 and np.array_equal(decided.labels[in_group], true_labels[in_group])
+
+
 @pytest.mark.parametrize("overlap, handed_over", [(2, True), (tracking.HAND_OVER + 3, False)])
 def test_a_marker_seen_again_before_its_old_fragment_ends_takes_its_label(overlap, handed_over):
     """Marker 0's old fragment runs on `overlap` frames past the start of its new one (a ghost
