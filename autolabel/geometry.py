@@ -292,6 +292,19 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     return Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan))
 
 
+def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, markers: np.ndarray) -> np.ndarray:
+    """How badly each marker `markers[i]` keeps its distances to its partners in frame
+    `frames[i]` of labelled trajectories `[F, M, 3]`: the mean clipped squared z-score over the
+    partners measured there, NaN where fewer than 2 are."""
+    partners = reference.partners[markers]
+    offset = tracks[frames, markers][:, None] - tracks[frames[:, None], np.maximum(partners, 0)]
+    d = np.sqrt(np.einsum("ekc,ekc->ek", offset, offset))
+    z = np.minimum(((d - reference.distance[markers]) / reference.tolerance[markers]) ** 2, CLIP)
+    judged = ~np.isnan(z) & (partners >= 0)
+    n = judged.sum(axis=1)
+    return np.where(n >= 2, np.where(judged, z, 0.0).sum(axis=1) / np.maximum(n, 1), np.nan)
+
+
 def nanmedian(values: np.ndarray) -> np.ndarray:
     """np.nanmedian(values, axis=0), to the bit (the mean of the two middle values, or the
     middle one), without its masked-array sort: NaN where a column holds no value."""
