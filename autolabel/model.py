@@ -11,7 +11,7 @@ from typing import Callable, BinaryIO
 
 import numpy as np
 
-from autolabel import fill, geometry, tracking
+from autolabel import fill, geometry, review, tracking
 from autolabel.assignment import pair_frames
 from autolabel.intervals import pack, runs
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
@@ -314,9 +314,8 @@ class Labeller(TrainingParams):
         measured = fragments.trajectories(labelling, n_markers)
         markers, filled, gap_report = fill.fill_gaps(measured, int(round(options.max_gap * trial.rate)),
                                                      fill.spline_frames(trial.rate), ranking)
-        # to review: labels far from the network's estimate, and labels given or left out in doubt
-        doubtful = _far(markers, estimates, filled, options.reach) | _low_confidence(fragments, decided,
-                                                                                   options.review_confidence)
+        doubtful = review.doubtful(fragments, decided, labelling, measured, self.geometry_,
+                                   options.sure_length * trial.rate, options.review_confidence)
         report = Report(
             file=trial.name, frames=len(points), first_frame=trial.first_frame, rate=trial.rate,
             vertical_axis="xyz"[vertical], heading_degrees=round(float(np.degrees(heading)) % 360, 1),
@@ -481,13 +480,6 @@ def _check_unsure(fragments: Fragments, labelling: Labelling, unsure: np.ndarray
     return tracking.assign_labels(costs, fragments, [], threshold, unsure, labelling)
 
 
-def _far(labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
-    """Frames `[F]` where a measured label lies farther than `reach` from the network's estimate."""
-    offset = labelled - estimates
-    far = np.einsum("fmk,fmk->fm", offset, offset) > reach**2
-    return (far & ~filled).any(axis=1)
-
-
 def _unlabelled(fragments: Fragments, labelling: Labelling) -> np.ndarray:
     """The points of unlabelled fragments `[F, U, 3]`, packed into as few columns as never overlap."""
     span, unlabelled = fragments.spans, labelling.labels < 0
@@ -495,13 +487,6 @@ def _unlabelled(fragments: Fragments, labelling: Labelling) -> np.ndarray:
     column[unlabelled] = pack(span[unlabelled, 0], span[unlabelled, 1] + 1)
     # the trajectories of the unlabelled fragments, each labelled with its column
     return fragments.trajectories(Labelling(column, labelling.confidence), int(column.max()) + 1)
-
-
-def _low_confidence(fragments: Fragments, labelling: Labelling, level: float) -> np.ndarray:
-    """Frames `[F]` holding a labelled fragment whose confidence is below `level`."""
-    doubtful = (labelling.labels >= 0) & (labelling.confidence < level)
-    ids = fragments.ids
-    return np.where(ids >= 0, doubtful[np.maximum(ids, 0)], False).any(axis=1)
 
 
 def _ranges(flags: np.ndarray) -> list[tuple[int, int]]:

@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, tracking
+from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, review, tracking
 from autolabel.fill import carried, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
@@ -283,6 +283,33 @@ def test_a_marker_seen_again_before_its_old_fragment_ends_takes_its_label(overla
         assert (trajectory[:start] == 1.0).all() and (trajectory[start:] == 2.0).all()
     else:
         assert cut is fragments and labelled is labelling and cut_costs is costs
+
+
+def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, running):
+    """A marker hidden for a while, whose fragment the tracking carried on to a ghost 25 mm off in
+    its last frame before the gap: that frame breaks the label's rigid distances and is reviewed,
+    while the true labelling flags few frames."""
+    trial = running("subject04", 4)
+    a = model.markers_.index("RTB2")
+    points = trial.marker_points(model.markers_).copy()
+    points[300:320, a] = np.nan
+    capture, truth = simulate_capture(dataclasses.replace(trial, labels=model.markers_, points=points),
+                                      model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    labelling = tracking.Labelling(true_labels, np.ones(len(true_labels)))
+
+    def reviewed(fragments):
+        tracks = fragments.trajectories(labelling, len(model.markers_))
+        return review.doubtful(fragments, labelling, labelling, tracks, model.geometry_, 6, 0.3)
+
+    f = int(np.flatnonzero((true_labels == a) & (fragments.spans[:, 1] == 299))[0])
+    ghosted = fragments.points.copy()
+    ghosted[299, fragments.ids[299] == f] += [25.0, 0.0, 0.0]
+    clean = reviewed(fragments)
+    assert clean.mean() <= 0.05 and not clean[299]
+    assert reviewed(dataclasses.replace(fragments, points=ghosted))[299]
 
 
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
