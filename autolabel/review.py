@@ -11,7 +11,7 @@ from autolabel.tracking import Fragments, Labelling
 # On the LOSO harsh running captures (5 subjects, 27 wrong samples, mostly ghosts taken on at
 # fragment ends or as short fragments), the ends alone: 1.5 flags 0.6 % of frames and holds 14
 # wrong samples, 2 flags 0.4 % and holds 11, 3 flags 0.2 % and holds 7; with the short
-# fragments, 2 keeps every walking subject's flagged frames under 5 % (1.5: 5.1 % on one).
+# fragments, 2 keeps every harsh running and walking capture under 5 % of its frames (1.5: 5.1 % on one).
 SPIKE = 2.0
 END_FRAMES = 2  # frames judged at either end of a fragment: the tracking takes a ghost on at its first or last
 
@@ -20,10 +20,13 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
              subject: geometry.Geometry, short: float, level: float) -> np.ndarray:
     """Frames `[F]` to review: labels `decided` with less confidence than `level` (given or
     left out), labelled fragments shorter than `short` frames (ghosts and pieces of tracks,
-    labelled after the network's sure fragments), and fragment ends that break their label's
-    rigid distances in the labelled trajectories `tracks` `[F, M, 3]`."""
-    return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level))
-            | _held_by(fragments, (labelling.labels >= 0) & (np.diff(fragments.spans, axis=1)[:, 0] + 1 < short))
+    labelled after the network's sure fragments; not those cut by the capture's first or last
+    frame, whose length says nothing), and fragment ends that break their label's rigid
+    distances in the labelled trajectories `tracks` `[F, M, 3]`."""
+    span = fragments.spans
+    inside = (span[:, 0] > 0) & (span[:, 1] < len(tracks) - 1)
+    brief = inside & (span[:, 1] - span[:, 0] + 1 < short) & (labelling.labels >= 0)
+    return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
             | _broken_ends(fragments, labelling, tracks, subject))
 
 
