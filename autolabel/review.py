@@ -17,7 +17,7 @@ END_FRAMES = 2  # frames judged at either end of a fragment: the tracking takes 
 
 
 def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tracks: np.ndarray,
-             subject: geometry.Geometry, short: float, level: float) -> np.ndarray:
+             learned: geometry.Geometry, short: float, level: float) -> np.ndarray:
     """Frames `[F]` to review: labels `decided` with less confidence than `level` (given or
     left out), labelled fragments shorter than `short` frames (ghosts and pieces of tracks,
     labelled after the network's sure fragments; not those cut by the capture's first or last
@@ -27,7 +27,7 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
     inside = (span[:, 0] > 0) & (span[:, 1] < len(tracks) - 1)
     brief = inside & (span[:, 1] - span[:, 0] + 1 < short) & (labelling.labels >= 0)
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
-            | _broken_ends(fragments, labelling, tracks, subject))
+            | _broken_ends(fragments, labelling, tracks, learned))
 
 
 def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
@@ -37,15 +37,12 @@ def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
 
 
 def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
-                 subject: geometry.Geometry) -> np.ndarray:
+                 learned: geometry.Geometry) -> np.ndarray:
     """Frames `[F]` where a labelled fragment, in its first or last END_FRAMES frames, keeps its
     label's distances calibrated on this capture (`geometry.calibrate`) SPIKE worse than the
     label usually does in it."""
-    out = np.zeros(len(tracks), dtype=bool)
     labelled = np.flatnonzero(labelling.labels >= 0)
-    if not len(labelled):
-        return out
-    reference = geometry.calibrate(subject, tracks)
+    reference = geometry.calibrate(learned, tracks)
     n_markers = tracks.shape[1]
     sample = np.arange(0, len(tracks), max(1, len(tracks) // geometry.CALIBRATION_FRAMES))
     usual = geometry.nanmedian(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
@@ -55,5 +52,6 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
                             + [np.maximum(last - k, first) for k in range(END_FRAMES)])
     markers = np.tile(labelling.labels[labelled], 2 * END_FRAMES)
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
+    out = np.zeros(len(tracks), dtype=bool)
     out[frames[excess > SPIKE]] = True
     return out
