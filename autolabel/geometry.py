@@ -56,9 +56,9 @@ class Geometry:
     handedness: np.ndarray
     orders: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))  # models before it: none
 
-    def prior(self, scale: float = 1.0) -> "Reference":
-        """Distances as the training subjects have them, times the subject's `scale`, with a
-        tolerance for a new subject."""
+    def prior(self, scale: float | np.ndarray = 1.0) -> "Reference":
+        """Distances as the training subjects have them, times the subject's `scale` (one, or
+        one per pair `[M, K]`), with a tolerance for a new subject."""
         return Reference(self.partners, scale * self.distance, self.between + self.within + 3.0)
 
 
@@ -529,10 +529,50 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
 
 def _scaled_prior(state: Labelled, geometry: Geometry, subject: Calibration | None) -> Reference:
     """The training subjects' distances scaled to this subject's size as labelled (or the
-    `subject`'s own, where calibrated)."""
+    `subject`'s own, where calibrated): each segment's (a group of mutual partners) by its own
+    size where its pairs agree on it (a labelling one marker along does not), within
+    SEGMENT_SCALE of the whole subject's. A foot may be a sixth larger than the training's in a
+    subject no taller than they: on opencap subjectB, scaled by the whole subject, the network's
+    toe broke the prior and the fifth metatarsal head fitted it."""
     ratio = calibrate(geometry, state.tracks).distance / geometry.distance
-    prior = geometry.prior(float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0)
+    whole = float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0
+    tracks = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
+        seen = nanmedian(partner_distances(geometry.partners, tracks)) / geometry.distance
+    scale = np.full(geometry.partners.shape, whole)
+    for group in _segments(geometry.partners):
+        pairs = np.isin(np.arange(len(scale)), group)[:, None] & np.isin(geometry.partners, group)
+        ratios = seen[pairs][np.isfinite(seen[pairs])]
+        if len(ratios) < 3:
+            continue
+        size = np.median(ratios)
+        if np.median(np.abs(ratios - size)) <= SEGMENT_AGREE * size:  # the pairs agree on the segment's size
+            scale[pairs] = np.clip(size, whole / SEGMENT_SCALE, whole * SEGMENT_SCALE)
+    prior = geometry.prior(scale)
     return prior if subject is None else _preferring(subject.reference, prior)
+
+
+SEGMENT_SCALE = 1.25  # a segment's size, relative to the whole subject's, is taken within this factor
+SEGMENT_AGREE = 0.03  # ... where its pairs' ratios to the training distances agree within this share (median)
+
+
+def _segments(partners: np.ndarray) -> list[list[int]]:
+    """The maximal groups of three or more mutual rigid partners: a segment's or a plate's markers."""
+    partnered = _partnered(partners)
+    mutual = partnered & partnered.T
+    found: list[list[int]] = []
+
+    def extend(group: list[int], candidates: set[int], excluded: set[int]) -> None:  # Bron-Kerbosch
+        if not candidates and not excluded and len(group) >= 3:
+            found.append(group)
+        for v in sorted(candidates):
+            near = set(np.flatnonzero(mutual[v]).tolist())
+            extend(group + [v], candidates & near, excluded & near)
+            candidates, excluded = candidates - {v}, excluded | {v}
+
+    extend([], set(range(len(partners))), set())
+    return found
 
 
 def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausible: list[np.ndarray],

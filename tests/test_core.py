@@ -278,6 +278,22 @@ def test_an_elbow_and_forearm_labelled_in_a_cycle_are_put_back(model, tracked):
     assert in_group.sum() >= 5 and np.array_equal(decided.labels[in_group], true_labels[in_group])
 
 
+def test_a_subject_with_larger_feet_keeps_its_toe_labels(data):
+    """opencap subjectB's feet are a sixth longer than the training subjects' (toe to heel 255 mm
+    against 202-221): scaled by the whole subject, the prior took the toe's label to the fifth
+    metatarsal head; each segment is scaled by its own size."""
+    folder = data / "opencap-lab-activities"
+    trials = [read_trial(folder / "subjectA" / f"DJ{i}.trc") for i in (1, 2, 3)] + [read_trial(folder / "subjectC" / "DJ2.trc")]
+    markers = [m for m in trials[0].labels if all(m in t.labels for t in trials) and "HJC" not in m]
+    model = Labeller(markers=markers, epochs=30, seed=1).fit(trials)
+    capture, truth = simulate_capture(read_trial(folder / "subjectB" / "DJ1.trc"), model.markers_, seed=3)
+    labelled, _ = model.label(capture)
+    for name in ("r_toe", "r_5meta"):
+        m = model.markers_.index(name)
+        right = np.all(np.abs(labelled.points[:, m] - truth[:, m]) < 0.01, axis=-1)
+        assert right.mean() > 0.99, name
+
+
 @pytest.mark.parametrize("overlap, handed_over", [(2, True), (tracking.HAND_OVER + 3, False)])
 def test_a_marker_seen_again_before_its_old_fragment_ends_takes_its_label(overlap, handed_over):
     """Marker 0's old fragment runs on `overlap` frames past the start of its new one (a ghost
