@@ -452,40 +452,42 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
     when its own label fits it poorly."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry, subject)
-    fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
+    offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
         for b in row[row >= 0]:
             needs[b].add(m)
 
-    def prior_fit(g: int, m: int) -> tuple[float, int]:
-        if (g, m) not in fits:
-            fits[(g, m)] = state.misfit(g, m, prior)
-        return fits[(g, m)]
-
-    own, judged = state.own_misfits(labels, prior)
-    long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
-    for _ in range(len(geometry.partners)):
-        moves = []
-        for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))):
-            now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
-            for m in plausible[g][plausible[g] != labels[g]]:
-                fit, n = prior_fit(g, int(m))
-                if n < 2 or fit >= GOOD or fit >= 0.5 * now:
+    def offered(g: int) -> list[tuple[int, float, int, float]]:
+        """The plausible labels m that the prior fits fragment g well in, each with the misfit,
+        the one holder that gives m up (-1: m is free over g) and the holder's misfit (0.0)."""
+        if g not in offers:
+            offers[g] = []
+            for m in plausible[g].tolist():
+                fit, n = state.misfit(g, m, prior)
+                if n < 2 or fit >= GOOD:
                     continue
                 holders = np.unique(state.holder[state.where(g)[0], m])
                 holders = holders[holders >= 0]
                 if len(holders) > 1:
                     continue
-                loss = 0.0
+                f, held = -1, 0.0
                 if len(holders):  # the label is held: only a holder that the geometry fits far worse gives it up
                     f = int(holders[0])
                     common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
                     held, n_held = state.misfit(f, m, prior, (g,), common)
                     if n_held < 2 or held <= GOOD or fit >= held / 4 or not state.free(g, m, f):
                         continue
-                    loss = -held
-                moves.append((now - fit - loss, int(g), int(m), int(holders[0]) if len(holders) else -1))
+                offers[g].append((m, fit, f, held))
+        return offers[g]
+
+    own, judged = state.own_misfits(labels, prior)
+    long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
+    for _ in range(len(geometry.partners)):
+        moves = []
+        for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))).tolist():
+            now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
+            moves += [(now - fit + held, g, m, f) for m, fit, f, held in offered(g) if m != labels[g] and fit < 0.5 * now]
         if not moves:
             return
         _, g, m, f = max(moves)
@@ -497,7 +499,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
         hi = max(span[g, 1], span[f, 1]) if f >= 0 else span[g, 1]
         near = (span[:, 0] <= hi) & (span[:, 1] >= lo)
-        fits = {key: value for key, value in fits.items() if not (key[1] in changed and near[key[0]])}
+        offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(plausible[x].tolist()))}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
