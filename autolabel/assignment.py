@@ -4,7 +4,7 @@ again as the solving, and labelling need not import scipy.optimize."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 
 def linear_sum_assignment(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import TypedDict
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn
 from autolabel.intervals import runs

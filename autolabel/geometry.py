@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from itertools import combinations, permutations
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.tracking import Fragments, Labelling, overlapping_blocks
 

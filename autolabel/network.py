@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 
 def sensor_readings(box_points: np.ndarray, grid: tuple[int, int, int]) -> np.ndarray:

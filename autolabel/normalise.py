@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.trial import TrialError
 

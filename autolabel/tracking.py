@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.assignment import linear_sum_assignment
 from autolabel.fill import squared_distances

@@ -119,10 +119,15 @@ def _run(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=600, env=env)
 
 
+def _modules(importtime_stderr: str) -> set[str]:
+    """Modules named by `python -X importtime`'s lines."""
+    return {line.rsplit("|", 1)[1].strip() for line in importtime_stderr.splitlines()
+            if line.startswith("import time:") and "|" in line}
+
+
 def _imported(importtime_stderr: str) -> set[str]:
     """Top-level packages named by `python -X importtime`'s lines."""
-    return {line.rsplit("|", 1)[1].strip().split(".")[0] for line in importtime_stderr.splitlines()
-            if line.startswith("import time:") and "|" in line}
+    return {name.split(".")[0] for name in _modules(importtime_stderr)}
 
 
 def test_labelling_and_the_command_line_never_import_torch(small, tmp_path):
@@ -135,6 +140,7 @@ def test_labelling_and_the_command_line_never_import_torch(small, tmp_path):
     assert label.returncode == 0 and (tmp_path / "out.c3d").exists(), label.stderr[-2000:]
     labelling = _imported(label.stderr)
     assert "autolabel" in labelling and "numba" in labelling and "torch" not in labelling
+    assert "scipy.linalg" not in _modules(label.stderr)  # numba's check for BLAS, answered by autolabel.jit
     env = {**__import__("os").environ, "AUTOLABEL_DATABASE_URL": f"sqlite:///{tmp_path / 'keys.db'}"}
     assert _run("-c", console, "db", "upgrade", env=env).returncode == 0
     keys = _run("-X", "importtime", "-c", console, "keys", "list", env=env)
