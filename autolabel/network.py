@@ -15,11 +15,30 @@ def sensor_readings(box_points: np.ndarray, grid: tuple[int, int, int]) -> np.nd
     per axis, so the sum is a product of three small factor tables contracted over points.
     """
     valid = ~np.isnan(box_points[..., 0])
-    pts = np.nan_to_num(box_points)
-    fx, fy, fz = (np.exp(-(pts[..., axis : axis + 1] - (np.arange(n, dtype=pts.dtype) + 0.5)) ** 2)
+    fx, fy, fz = (_gaussians(box_points[..., axis], np.arange(n, dtype=box_points.dtype) + 0.5)
                   for axis, n in enumerate(grid))
     xy = _outer(fx, fy, valid)  # [B, N, gx*gy], absent 0
     return np.matmul(xy.transpose(0, 2, 1), fz).reshape(len(box_points), -1)  # [B, gx*gy*gz]
+
+
+def _gaussians(values: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """exp(-(v - c)^2) `[B, N, C]` of coordinates `[B, N]` (NaN: 0) and sensor centres `[C]`."""
+    out = _minus_squared(values, centres)
+    return np.exp(out, out=out)
+
+
+@njit(cache=True)
+def _minus_squared(values, centres):  # pragma: no cover - compiled
+    """-(v - c)^2, v as np.nan_to_num has it, in the dtype of both: numpy's result to the bit,
+    without its three temporaries."""
+    out = np.empty((values.shape[0], values.shape[1], len(centres)), dtype=values.dtype)
+    for b in range(values.shape[0]):
+        for n in range(values.shape[1]):
+            v = values[b, n]
+            for k in range(len(centres)):
+                d = -centres[k] if np.isnan(v) else v - centres[k]  # 0 - c is -c
+                out[b, n, k] = -(d * d)
+    return out
 
 
 @njit(cache=True)
@@ -47,10 +66,14 @@ class MarkerNet:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         for i, (weight, bias) in enumerate(zip(self.weights, self.biases)):
-            x = x @ weight.T + bias
-            if i < len(self.weights) - 1:
+            x = x @ weight.T
+            x += bias
+            if i < len(self.weights) - 1:  # SiLU, as torch's: x * sigmoid(x) = x / (1 + exp(-x)), in place
+                below = np.negative(x)
                 with np.errstate(over="ignore"):  # exp(-x) = inf: SiLU(x) = -0, as it should
-                    x = x / (1 + np.exp(-x))  # SiLU, as torch's: x * sigmoid(x)
+                    np.exp(below, out=below)
+                below += 1
+                x /= below
         return x
 
     @classmethod
