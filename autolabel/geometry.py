@@ -137,11 +137,22 @@ def _prior_misfits(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, 
 def partner_distances(partners: np.ndarray, tracks: np.ndarray) -> np.ndarray:
     """Distances `[F, M, K]` from every marker of trajectories `[F, M, 3]` to its partners `[M, K]`
     (NaN: no partner), their squares summed per coordinate in the order numpy's sum over the
-    last axis adds them, without its `[F, M, K, 3]` temporary (a quarter of the time)."""
-    rows = np.maximum(partners, 0)
-    d = np.sqrt(sum((tracks[:, :, None, k] - tracks[:, rows, k]) ** 2 for k in range(3)))
-    d[:, partners < 0] = np.nan
-    return d
+    last axis adds them."""
+    return _partner_distances(np.asarray(partners, dtype=np.int64), np.asarray(tracks, dtype=np.float64))
+
+
+@njit(cache=True)
+def _partner_distances(partners, tracks):  # pragma: no cover - compiled
+    out = np.full((tracks.shape[0], len(partners), partners.shape[1]), np.nan)
+    for f in range(tracks.shape[0]):
+        for m in range(len(partners)):
+            for k in range(partners.shape[1]):
+                b = partners[m, k]
+                if b >= 0:
+                    x, y, z = (tracks[f, m, 0] - tracks[f, b, 0], tracks[f, m, 1] - tracks[f, b, 1],
+                               tracks[f, m, 2] - tracks[f, b, 2])
+                    out[f, m, k] = np.sqrt((x * x + y * y) + z * z)
+    return out
 
 
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
