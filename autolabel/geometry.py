@@ -562,16 +562,19 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
     fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
     plausible to the network. `length`: every fragment's."""
     labels, frames = state.labels[block].copy(), length[block].sum()
-    held = sorted(set(labels.tolist()))
+    as_labelled = labels.tolist()
+    held = sorted(set(as_labelled))
     broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
     network = length[block] @ costs[block, labels]
+    slots, allowed = [held.index(m) for m in as_labelled], [set(plausible[f].tolist()) for f in block]
     candidates = []  # (labels, whether the network finds them twice as good)
     for order in permutations(held):  # the labels the block holds, exchanged among its fragments
-        exchanged = np.array([order[held.index(m)] for m in labels])
+        exchanged = [order[slot] for slot in slots]
+        if exchanged == as_labelled or not all(m in ok for m, ok in zip(exchanged, allowed)):
+            continue
         preferred = length[block] @ costs[block, exchanged] <= network / 2
-        if ((preferred or broken) and not (exchanged == labels).all()
-                and all(m in plausible[f] for f, m in zip(block, exchanged))):
-            candidates.append((exchanged, preferred))
+        if preferred or broken:
+            candidates.append((np.array(exchanged), preferred))
     if not candidates:
         return None
     near = (state.spans[:, 0] <= state.spans[block, 1].max()) & (state.spans[:, 1] >= state.spans[block, 0].min())
