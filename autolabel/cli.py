@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import re
@@ -146,8 +147,6 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _label(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from autolabel.io import read_trial, write_trial
     from autolabel.model import Labeller
     from autolabel.params import LabelOptions
@@ -156,11 +155,7 @@ def _label(args: argparse.Namespace) -> int:
     options = LabelOptions(**_given(args, LabelOptions))
     static = model.label(read_trial(args.static), options=options)[0] if args.static else None
     capture = read_trial(args.capture)
-    with tqdm(total=100, desc="labelling", unit="%", disable=None, leave=False) as bar:
-        def progress(fraction: float, message: str) -> None:
-            bar.set_postfix_str(message)
-            bar.update(round(100 * fraction) - bar.n)
-
+    with _progress_bar("labelling") as progress:
         labelled, report = model.label(capture, progress, options=options, static=static)
     write_trial(args.out, labelled)
     if args.report:
@@ -169,6 +164,23 @@ def _label(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}: {len(report['markers'])} markers, {share:.1%} of samples labelled, "
           f"{len(report['doubtful_frames'])} doubtful frame ranges")
     return 0
+
+
+@contextlib.contextmanager
+def _progress_bar(description: str):
+    """A progress callback that draws a bar on a terminal, or None elsewhere, where tqdm would
+    draw none: then tqdm is not imported (0.03 s)."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(total=100, desc=description, unit="%", leave=False) as bar:
+        def progress(fraction: float, message: str) -> None:
+            bar.set_postfix_str(message)
+            bar.update(round(100 * fraction) - bar.n)
+
+        yield progress
 
 
 def _profiles(text: str) -> tuple[str, ...]:
