@@ -859,7 +859,8 @@ def _index(points, ids, labels, n_markers):  # pragma: no cover - compiled
             if f >= 0:
                 start[f + 1] += 1
                 if labels[f] >= 0:
-                    tracks[t, labels[f]] = points[t, j]
+                    for k in range(3):  # coordinate by coordinate: a row's slice costs as much again as the whole loop
+                        tracks[t, labels[f], k] = points[t, j, k]
                     holder[t, labels[f]] = f
     for f in range(len(labels)):
         start[f + 1] += start[f]
