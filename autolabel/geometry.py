@@ -693,13 +693,24 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> None:
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
         firsts = np.searchsorted(frames, [state.spans[block, 0].min() for block in blocks], side="left")
         lasts = np.searchsorted(frames, [state.spans[block, 1].max() for block in blocks], side="right")
-        for block, first, last in zip(blocks, firsts, lasts):
-            counts = running[last] - running[first]
-            votes, holds = counts[pair], counts[len(orders) + pair]
-            holding = (holds > votes / 2)[votes >= VOTES / 4]  # the orders judged on enough frames
-            if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
-                _relabel(state, block, np.where(state.labels[block] == a, b, a))
-                running = tallies()
+        k = 0  # the blocks from k on are judged on the tallies as they are now
+        while k < len(blocks) and (hits := np.flatnonzero(_reversed(running[lasts[k:]] - running[firsts[k:]],
+                                                                      pair, len(orders)))).size:
+            k += hits[0]
+            _relabel(state, blocks[k], np.where(state.labels[blocks[k]] == a, b, a))
+            running = tallies()
+            k += 1
+
+
+def _reversed(counts: np.ndarray, pair: np.ndarray, n_orders: int) -> np.ndarray:
+    """Which blocks `[B]` the tallies `counts` `[B, 2 * n_orders]` (see `_unreverse`) find with the
+    orders `pair` reversed: judged on VOTES frames in all, at most FLIPPED of the orders judged on
+    enough frames (two at least) holding on most of theirs."""
+    votes, holds = counts[:, pair], counts[:, n_orders + pair]
+    enough = votes >= VOTES / 4
+    judged, holding = enough.sum(axis=1), ((holds > votes / 2) & enough).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):  # no order judged: not reversed
+        return (votes.sum(axis=1) >= VOTES) & (judged >= 2) & (holding / judged <= FLIPPED)
 
 
 def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
