@@ -115,7 +115,8 @@ def _to_mm(reader: c3d.Reader, name: str) -> float:
 
 
 def _frame_block(reader: c3d.Reader, data: bytes, name: str) -> np.ndarray:
-    """The data block as float32 `[frames, words]`: per point x, y, z, residual word; then analog."""
+    """The data block as float32 `[frames, words]`: per point x, y, z, residual word; then analog
+    (a read-only view of `data` where it holds Intel floats already)."""
     is_float = reader.point_scale < 0
     frames = int(reader.frame_count)
     width = 4 * int(reader.point_used) + int(reader.analog_used) * int(reader.analog_per_frame)
@@ -129,7 +130,7 @@ def _frame_block(reader: c3d.Reader, data: bytes, name: str) -> np.ndarray:
         words = DEC_to_IEEE_BYTES(raw)
     else:
         order = ">" if reader.proc_type == "MIPS" else "<"
-        words = np.frombuffer(raw, order + ("f4" if is_float else "i2")).astype(np.float32)
+        words = np.frombuffer(raw, order + ("f4" if is_float else "i2")).astype(np.float32, copy=False)
     return words.reshape(frames, width)
 
 
@@ -145,7 +146,8 @@ def read_c3d(name: str, data: bytes, with_outputs: bool = False, limits: Limits 
         raise TrialError(f"{name}: POINT:LABELS names {len(labels)} of {n_points} points")
     words = _frame_block(reader, data, name)[:, : 4 * n_points].reshape(-1, n_points, 4)
     scale = 1.0 if reader.point_scale < 0 else float(reader.point_scale)
-    points = words[..., :3].astype(np.float64) * (scale * _to_mm(reader, name))
+    points = words[..., :3].astype(np.float64)
+    points *= scale * _to_mm(reader, name)
     x, y, z = (points[..., k] for k in range(3))
     # Invalid: a negative residual word, or the all-zero position some writers give gaps.
     invalid = np.signbit(words[..., 3]) | ((x == 0) & (y == 0) & (z == 0))
@@ -155,7 +157,7 @@ def read_c3d(name: str, data: bytes, with_outputs: bool = False, limits: Limits 
     subjects = _strings(reader, "SUBJECTS:NAMES")
     return Trial(
         labels=[labels[i] for i in keep],
-        points=points[:, keep],
+        points=points if len(keep) == n_points else points[:, keep],
         rate=float(reader.point_rate),
         first_frame=int(reader.first_frame),
         name=name,
@@ -271,9 +273,10 @@ def c3d_bytes(trial: Trial) -> bytes:
     block = np.zeros((frames, 4 * n_points + analog.shape[1]), np.float32)
     block[:, 4 * n_points :] = analog
     points = block[:, : 4 * n_points].reshape(frames, n_points, 4)
-    np.divide(trial.points, to_mm, out=points[..., :3], where=valid[..., None], casting="same_kind")
-    # Residual word: 1 for a measured sample, 0 for a computed one, -1 for none.
-    points[..., 3] = np.where(valid, np.where(filled, 0.0, 1.0), -1.0)
+    points[..., :3] = trial.points / to_mm
+    # Residual word: 1 for a measured sample, 0 for a computed one, -1 (and position 0) for none.
+    points[..., 3] = ~filled
+    points[~valid] = (0.0, 0.0, 0.0, -1.0)
 
     n_channels = int(reader.analog_used) if reader is not None else 0
     writer = _BlockWriter(block, n_points, n_channels, trial.rate)
