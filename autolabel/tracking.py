@@ -570,12 +570,10 @@ def _pair_costs(track_a, track_b, expected_a, expected_b, starts, stops):  # pra
 
 
 def overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
-    """The members (fragment ids) grouped into blocks whose spans chain together in time."""
-    blocks: list[list[int]] = []
-    end = -1
-    for f in members[np.argsort(span[members, 0], kind="stable")]:
-        if not blocks or span[f, 0] > end:
-            blocks.append([])
-        blocks[-1].append(f)
-        end = max(end, span[f, 1]) if len(blocks[-1]) > 1 else span[f, 1]
-    return [np.array(block) for block in blocks]
+    """The members (fragment ids) grouped into blocks whose spans chain together in time, by
+    start: a block ends where the next member starts after every member so far has ended."""
+    if not len(members):
+        return []
+    order = members[np.argsort(span[members, 0], kind="stable")]
+    ended = np.maximum.accumulate(span[order, 1])
+    return np.split(order, np.flatnonzero(span[order[1:], 0] > ended[:-1]) + 1)
