@@ -368,7 +368,8 @@ class Labelled:
 
     def free(self, f: int, m: int, apart: int = -1) -> bool:
         """Whether label m is free over fragment f's frames (or held only by f or by `apart`)."""
-        return bool(np.isin(self.holder[self.where(f)[0], m], (-1, f, apart)).all())
+        held = self.holder[self.where(f)[0], m]
+        return bool(((held == -1) | (held == f) | (held == apart)).all())  # np.isin costs four times as much
 
     def own_misfits(self, labels: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
         """`misfit` of every fragment for its own label (0 for the unlabelled), all at once."""
