@@ -393,14 +393,9 @@ class Labelled:
             frames, slots = frames[keep], slots[keep]
             pick = np.linspace(0, len(frames) - 1, min(len(frames), FRAMES_JUDGED)).astype(int)
             frames, slots = frames[pick], slots[pick]
-        partners = reference.partners[m]
-        keep = partners >= 0
-        partners = partners[keep]
-        if not len(partners):
-            return 0.0, 0
-        cost, judged = _misfit(self.points, self.tracks, self.holder, frames, slots, f, partners,
-                               reference.distance[m, keep], reference.tolerance[m, keep],
-                               np.array(ignore, dtype=np.int64), CLIP, MIN_CHECKS)
+        cost, judged = _misfit(self.points, self.tracks, self.holder, frames, slots, f, reference.partners[m],
+                               reference.distance[m], reference.tolerance[m], np.array(ignore, dtype=np.int64),
+                               CLIP, MIN_CHECKS)
         return float(cost), int(judged)
 
 
@@ -762,8 +757,9 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
 @njit(cache=True)
 def _misfit(points, tracks, holder, frames, slots, f, partners, distance, tolerance, ignore, clip,
             min_checks):  # pragma: no cover - compiled
-    """`Labelled.misfit`'s costs, in numpy's order: frame by frame, partner by partner, and their
-    mean as np.mean sums them (`_pairwise_sum`), so that the value is the same to the bit."""
+    """`Labelled.misfit`'s costs, in numpy's order: frame by frame, partner by partner (those of
+    `partners` that are none, -1, left out), and their mean as np.mean sums them (`_pairwise_sum`),
+    so that the value is the same to the bit."""
     cost = np.empty(len(frames) * len(partners))
     seen = np.zeros(len(partners), dtype=np.bool_)
     n = 0
@@ -771,6 +767,8 @@ def _misfit(points, tracks, holder, frames, slots, f, partners, distance, tolera
         t, j = frames[i], slots[i]
         for k in range(len(partners)):
             b = partners[k]
+            if b < 0:
+                continue
             held = holder[t, b]
             if np.isnan(tracks[t, b, 0]) or held == f or np.isnan(tolerance[k]):
                 continue
