@@ -535,6 +535,7 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     own, judged = state.own_misfits(state.labels, prior)
     doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
     for group in groups:
+        measuring = depends[:, list(group)].any(axis=1)
         members = np.flatnonzero(np.isin(state.labels, group))
         doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
             costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
@@ -543,7 +544,7 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
         for block in overlapping_blocks(state.spans, members):
             if not doubted[block].any():
                 continue
-            exchanged = _exchanged(state, block, length, depends[:, list(group)].any(axis=1), own, costs, plausible, prior)
+            exchanged = _exchanged(state, block, length, measuring, own, costs, plausible, prior)
             if exchanged is not None:
                 _relabel(state, block, exchanged)
                 own, judged = state.own_misfits(state.labels, prior)
@@ -557,17 +558,22 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
     BAD per frame, or the network (`costs`) finds it twice as good and the affected fragments
     fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
     plausible to the network. `length`: every fragment's."""
-    labels, frames = state.labels[block].copy(), length[block].sum()
+    labels = state.labels[block].copy()
     as_labelled = labels.tolist()
     held = sorted(set(as_labelled))
+    slots, allowed = [held.index(m) for m in as_labelled], [set(plausible[f].tolist()) for f in block]
+    exchanges = []  # the labels the block holds, exchanged among its fragments, each plausible
+    for order in permutations(held):
+        exchanged = [order[slot] for slot in slots]
+        if exchanged != as_labelled and all(m in ok for m, ok in zip(exchanged, allowed)):
+            exchanges.append(exchanged)
+    if not exchanges:
+        return None
+    frames = length[block].sum()
     broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
     network = length[block] @ costs[block, labels]
-    slots, allowed = [held.index(m) for m in as_labelled], [set(plausible[f].tolist()) for f in block]
     candidates = []  # (labels, whether the network finds them twice as good)
-    for order in permutations(held):  # the labels the block holds, exchanged among its fragments
-        exchanged = [order[slot] for slot in slots]
-        if exchanged == as_labelled or not all(m in ok for m, ok in zip(exchanged, allowed)):
-            continue
+    for exchanged in exchanges:
         preferred = length[block] @ costs[block, exchanged] <= network / 2
         if preferred or broken:
             candidates.append((np.array(exchanged), preferred))
