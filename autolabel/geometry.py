@@ -460,6 +460,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry, subject)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
+    labels_of = [set(row.tolist()) for row in plausible]
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
         for b in row[row >= 0]:
@@ -493,8 +494,9 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
     for _ in range(len(geometry.partners)):
         moves = []
         for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))).tolist():
-            now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
-            moves += [(now - fit + held, g, m, f) for m, fit, f, held in offered(g) if m != labels[g] and fit < 0.5 * now]
+            if offer := offered(g):  # most fragments have none
+                now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
+                moves += [(now - fit + held, g, m, f) for m, fit, f, held in offer if m != labels[g] and fit < 0.5 * now]
         if not moves:
             return
         _, g, m, f = max(moves)
@@ -506,7 +508,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
         hi = max(span[g, 1], span[f, 1]) if f >= 0 else span[g, 1]
         near = (span[:, 0] <= hi) & (span[:, 1] >= lo)
-        offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(plausible[x].tolist()))}
+        offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(labels_of[x]))}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
