@@ -348,23 +348,14 @@ class Labelled:
         """Fragment f's frames and slots."""
         return self.frames[self.start[f] : self.start[f + 1]], self.slots[self.start[f] : self.start[f + 1]]
 
-    def put(self, f: int, m: int) -> None:
-        frames, slots = self.where(f)
-        self.tracks[frames, m] = self.points[frames, slots]
-        self.holder[frames, m] = f
-
-    def take(self, f: int, m: int) -> None:
-        frames, _ = self.where(f)
-        self.tracks[frames, m] = np.nan
-        self.holder[frames, m] = -1
-
     def move(self, f: int, m: int) -> None:
         """Give fragment f the label m (-1: none)."""
+        frames, slots = self.where(f)
         if self.labels[f] >= 0:
-            self.take(f, int(self.labels[f]))
+            _hold(self.tracks, self.holder, self.points, frames, slots, int(self.labels[f]), -1)
         self.labels[f] = m
         if m >= 0:
-            self.put(f, m)
+            _hold(self.tracks, self.holder, self.points, frames, slots, m, f)
 
     def free(self, f: int, m: int, apart: int = -1) -> bool:
         """Whether label m is free over fragment f's frames (or held only by f or by `apart`)."""
@@ -760,6 +751,16 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
         if as_labelled <= FLIPPED and swapped >= 1 - FLIPPED / 2 and swapped > now:
             out.append(block)
     return out
+
+
+@njit(cache=True)
+def _hold(tracks, holder, points, frames, slots, m, f):  # pragma: no cover - compiled
+    """Label m given to fragment f's points at `slots` of `frames`, or over them taken (f = -1)."""
+    for i in range(len(frames)):
+        t = frames[i]
+        for k in range(3):
+            tracks[t, m, k] = points[t, slots[i], k] if f >= 0 else np.nan
+        holder[t, m] = f
 
 
 @njit(cache=True)
