@@ -14,6 +14,7 @@ import numpy as np
 from autolabel import fill, geometry, tracking
 from autolabel.assignment import pair_frames
 from autolabel.intervals import pack, runs
+from autolabel.jit import njit
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
 from autolabel.params import LabelOptions, TrainingParams, check
@@ -483,9 +484,23 @@ def _check_unsure(fragments: Fragments, labelling: Labelling, unsure: np.ndarray
 
 def _far(labelled: np.ndarray, estimates: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
     """Frames `[F]` where a measured label lies farther than `reach` from the network's estimate."""
-    offset = labelled - estimates
-    far = np.einsum("fmk,fmk->fm", offset, offset) > reach**2
-    return (far & ~filled).any(axis=1)
+    return _far_frames(np.ascontiguousarray(labelled, dtype=np.float64), np.ascontiguousarray(estimates, dtype=np.float64),
+                       np.ascontiguousarray(filled, dtype=np.bool_), float(reach) ** 2)
+
+
+@njit(cache=True)
+def _far_frames(labelled, estimates, filled, limit):  # pragma: no cover - compiled
+    """The squared distances summed as np.einsum("fmk,fmk->fm") sums them, x and z first, without
+    its capture-sized temporaries."""
+    out = np.zeros(len(labelled), dtype=np.bool_)
+    for t in range(len(labelled)):
+        for m in range(labelled.shape[1]):
+            x, y, z = (labelled[t, m, 0] - estimates[t, m, 0], labelled[t, m, 1] - estimates[t, m, 1],
+                       labelled[t, m, 2] - estimates[t, m, 2])
+            if not filled[t, m] and (x * x + z * z) + y * y > limit:
+                out[t] = True
+                break
+    return out
 
 
 def _unlabelled(fragments: Fragments, labelling: Labelling) -> np.ndarray:
