@@ -25,7 +25,7 @@ from itertools import combinations
 from typing import TypedDict
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn, volumes
 from autolabel.intervals import runs

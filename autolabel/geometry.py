@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from itertools import combinations, permutations
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.tracking import Fragments, Labelling, overlapping_blocks
 
@@ -138,11 +138,22 @@ def _prior_misfits(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, 
 def partner_distances(partners: np.ndarray, tracks: np.ndarray) -> np.ndarray:
     """Distances `[F, M, K]` from every marker of trajectories `[F, M, 3]` to its partners `[M, K]`
     (NaN: no partner), their squares summed per coordinate in the order numpy's sum over the
-    last axis adds them, without its `[F, M, K, 3]` temporary (a quarter of the time)."""
-    rows = np.maximum(partners, 0)
-    d = np.sqrt(sum((tracks[:, :, None, k] - tracks[:, rows, k]) ** 2 for k in range(3)))
-    d[:, partners < 0] = np.nan
-    return d
+    last axis adds them."""
+    return _partner_distances(np.asarray(partners, dtype=np.int64), np.asarray(tracks, dtype=np.float64))
+
+
+@njit(cache=True)
+def _partner_distances(partners, tracks):  # pragma: no cover - compiled
+    out = np.full((tracks.shape[0], len(partners), partners.shape[1]), np.nan)
+    for f in range(tracks.shape[0]):
+        for m in range(len(partners)):
+            for k in range(partners.shape[1]):
+                b = partners[m, k]
+                if b >= 0:
+                    x, y, z = (tracks[f, m, 0] - tracks[f, b, 0], tracks[f, m, 1] - tracks[f, b, 1],
+                               tracks[f, m, 2] - tracks[f, b, 2])
+                    out[f, m, k] = np.sqrt((x * x + y * y) + z * z)
+    return out
 
 
 def volumes(points: np.ndarray, tetrahedra: np.ndarray) -> np.ndarray:
@@ -363,27 +374,19 @@ class Labelled:
         """Fragment f's frames and slots."""
         return self.frames[self.start[f] : self.start[f + 1]], self.slots[self.start[f] : self.start[f + 1]]
 
-    def put(self, f: int, m: int) -> None:
-        frames, slots = self.where(f)
-        self.tracks[frames, m] = self.points[frames, slots]
-        self.holder[frames, m] = f
-
-    def take(self, f: int, m: int) -> None:
-        frames, _ = self.where(f)
-        self.tracks[frames, m] = np.nan
-        self.holder[frames, m] = -1
-
     def move(self, f: int, m: int) -> None:
         """Give fragment f the label m (-1: none)."""
+        frames, slots = self.where(f)
         if self.labels[f] >= 0:
-            self.take(f, int(self.labels[f]))
+            _hold(self.tracks, self.holder, self.points, frames, slots, int(self.labels[f]), -1)
         self.labels[f] = m
         if m >= 0:
-            self.put(f, m)
+            _hold(self.tracks, self.holder, self.points, frames, slots, m, f)
 
     def free(self, f: int, m: int, apart: int = -1) -> bool:
         """Whether label m is free over fragment f's frames (or held only by f or by `apart`)."""
-        return bool(np.isin(self.holder[self.where(f)[0], m], (-1, f, apart)).all())
+        held = self.holder[self.where(f)[0], m]
+        return bool(((held == -1) | (held == f) | (held == apart)).all())  # np.isin costs four times as much
 
     def own_misfits(self, labels: np.ndarray, reference: Reference) -> tuple[np.ndarray, np.ndarray]:
         """`misfit` of every fragment for its own label (0 for the unlabelled), all at once."""
@@ -407,14 +410,9 @@ class Labelled:
             frames, slots = frames[keep], slots[keep]
             pick = np.linspace(0, len(frames) - 1, min(len(frames), FRAMES_JUDGED)).astype(int)
             frames, slots = frames[pick], slots[pick]
-        partners = reference.partners[m]
-        keep = partners >= 0
-        partners = partners[keep]
-        if not len(partners):
-            return 0.0, 0
-        cost, judged = _misfit(self.points, self.tracks, self.holder, frames, slots, f, partners,
-                               reference.distance[m, keep], reference.tolerance[m, keep],
-                               np.array(ignore, dtype=np.int64), CLIP, MIN_CHECKS)
+        cost, judged = _misfit(self.points, self.tracks, self.holder, frames, slots, f, reference.partners[m],
+                               reference.distance[m], reference.tolerance[m], np.array(ignore, dtype=np.int64),
+                               CLIP, MIN_CHECKS)
         return float(cost), int(judged)
 
 
@@ -477,40 +475,44 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
     when its own label fits it poorly."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry, subject)
-    fits: dict[tuple[int, int], tuple[float, int]] = {}  # prior misfits, until a move changes them
+    offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
+    labels_of = [set(row.tolist()) for row in plausible]
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
         for b in row[row >= 0]:
             needs[b].add(m)
 
-    def prior_fit(g: int, m: int) -> tuple[float, int]:
-        if (g, m) not in fits:
-            fits[(g, m)] = state.misfit(g, m, prior)
-        return fits[(g, m)]
-
-    own, judged = state.own_misfits(labels, prior)
-    long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
-    for _ in range(len(geometry.partners)):
-        moves = []
-        for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))):
-            now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
-            for m in plausible[g][plausible[g] != labels[g]]:
-                fit, n = prior_fit(g, int(m))
-                if n < 2 or fit >= GOOD or fit >= 0.5 * now:
+    def offered(g: int) -> list[tuple[int, float, int, float]]:
+        """The plausible labels m that the prior fits fragment g well in, each with the misfit,
+        the one holder that gives m up (-1: m is free over g) and the holder's misfit (0.0)."""
+        if g not in offers:
+            offers[g] = []
+            for m in plausible[g].tolist():
+                fit, n = state.misfit(g, m, prior)
+                if n < 2 or fit >= GOOD:
                     continue
                 holders = np.unique(state.holder[state.where(g)[0], m])
                 holders = holders[holders >= 0]
                 if len(holders) > 1:
                     continue
-                loss = 0.0
+                f, held = -1, 0.0
                 if len(holders):  # the label is held: only a holder that the geometry fits far worse gives it up
                     f = int(holders[0])
                     common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
                     held, n_held = state.misfit(f, m, prior, (g,), common)
                     if n_held < 2 or held <= GOOD or fit >= held / 4 or not state.free(g, m, f):
                         continue
-                    loss = -held
-                moves.append((now - fit - loss, int(g), int(m), int(holders[0]) if len(holders) else -1))
+                offers[g].append((m, fit, f, held))
+        return offers[g]
+
+    own, judged = state.own_misfits(labels, prior)
+    long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
+    for _ in range(len(geometry.partners)):
+        moves = []
+        for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))).tolist():
+            if offer := offered(g):  # most fragments have none
+                now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
+                moves += [(now - fit + held, g, m, f) for m, fit, f, held in offer if m != labels[g] and fit < 0.5 * now]
         if not moves:
             return
         _, g, m, f = max(moves)
@@ -522,7 +524,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
         hi = max(span[g, 1], span[f, 1]) if f >= 0 else span[g, 1]
         near = (span[:, 0] <= hi) & (span[:, 1] >= lo)
-        fits = {key: value for key, value in fits.items() if not (key[1] in changed and near[key[0]])}
+        offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(labels_of[x]))}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
@@ -591,6 +593,7 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     own, judged = state.own_misfits(state.labels, prior)
     doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
     for group in groups:
+        measuring = depends[:, list(group)].any(axis=1)
         members = np.flatnonzero(np.isin(state.labels, group))
         doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
             costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
@@ -599,7 +602,7 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
         for block in overlapping_blocks(state.spans, members):
             if not doubted[block].any():
                 continue
-            exchanged = _exchanged(state, block, length, depends[:, list(group)].any(axis=1), own, costs, plausible, prior)
+            exchanged = _exchanged(state, block, length, measuring, own, costs, plausible, prior)
             if exchanged is not None:
                 _relabel(state, block, exchanged)
                 own, judged = state.own_misfits(state.labels, prior)
@@ -613,17 +616,25 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
     BAD per frame, or the network (`costs`) finds it twice as good and the affected fragments
     fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
     plausible to the network. `length`: every fragment's."""
-    labels, frames = state.labels[block].copy(), length[block].sum()
-    held = sorted(set(labels.tolist()))
+    labels = state.labels[block].copy()
+    as_labelled = labels.tolist()
+    held = sorted(set(as_labelled))
+    slots, allowed = [held.index(m) for m in as_labelled], [set(plausible[f].tolist()) for f in block]
+    exchanges = []  # the labels the block holds, exchanged among its fragments, each plausible
+    for order in permutations(held):
+        exchanged = [order[slot] for slot in slots]
+        if exchanged != as_labelled and all(m in ok for m, ok in zip(exchanged, allowed)):
+            exchanges.append(exchanged)
+    if not exchanges:
+        return None
+    frames = length[block].sum()
     broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
     network = length[block] @ costs[block, labels]
     candidates = []  # (labels, whether the network finds them twice as good)
-    for order in permutations(held):  # the labels the block holds, exchanged among its fragments
-        exchanged = np.array([order[held.index(m)] for m in labels])
+    for exchanged in exchanges:
         preferred = length[block] @ costs[block, exchanged] <= network / 2
-        if ((preferred or broken) and not (exchanged == labels).all()
-                and all(m in plausible[f] for f, m in zip(block, exchanged))):
-            candidates.append((exchanged, preferred))
+        if preferred or broken:
+            candidates.append((np.array(exchanged), preferred))
     if not candidates:
         return None
     near = (state.spans[:, 0] <= state.spans[block, 1].max()) & (state.spans[:, 1] >= state.spans[block, 0].min())
@@ -742,23 +753,45 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> bool:
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
         firsts = np.searchsorted(frames, [state.spans[block, 0].min() for block in blocks], side="left")
         lasts = np.searchsorted(frames, [state.spans[block, 1].max() for block in blocks], side="right")
-        for block, first, last in zip(blocks, firsts, lasts):
-            counts = running[last] - running[first]
-            votes, holds = counts[pair], counts[len(orders) + pair]
-            holding = (holds > votes / 2)[votes >= VOTES / 4]  # the orders judged on enough frames
-            if votes.sum() >= VOTES and len(holding) >= 2 and holding.mean() <= FLIPPED:
-                _relabel(state, block, np.where(state.labels[block] == a, b, a))
-                running = tallies()
-                swapped = True
+        k = 0  # the blocks from k on are judged on the tallies as they are now
+        while k < len(blocks) and (hits := np.flatnonzero(_reversed(running[lasts[k:]] - running[firsts[k:]],
+                                                                      pair, len(orders)))).size:
+            k += hits[0]
+            _relabel(state, blocks[k], np.where(state.labels[blocks[k]] == a, b, a))
+            running = tallies()
+            k += 1
+            swapped = True
     return swapped
+
+
+def _reversed(counts: np.ndarray, pair: np.ndarray, n_orders: int) -> np.ndarray:
+    """Which blocks `[B]` the tallies `counts` `[B, 2 * n_orders]` (see `_unreverse`) find with the
+    orders `pair` reversed: judged on VOTES frames in all, at most FLIPPED of the orders judged on
+    enough frames (two at least) holding on most of theirs."""
+    votes, holds = counts[:, pair], counts[:, n_orders + pair]
+    enough = votes >= VOTES / 4
+    judged, holding = enough.sum(axis=1), ((holds > votes / 2) & enough).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):  # no order judged: not reversed
+        return (votes.sum(axis=1) >= VOTES) & (judged >= 2) & (holding / judged <= FLIPPED)
 
 
 def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
     """How much farther a lies from c than b does `[F, R]` for `orders` (a, b, c) in
-    trajectories `[F, M, 3]`: positive where the order holds."""
-    farther, nearer, third = orders.T
-    return (np.linalg.norm(tracks[:, farther] - tracks[:, third], axis=-1)
-            - np.linalg.norm(tracks[:, nearer] - tracks[:, third], axis=-1))
+    trajectories `[F, M, 3]`: positive where the order holds. The distances are np.linalg.norm's
+    to the bit, without its `[F, R, 3]` temporaries (a twentieth of the time)."""
+    return _gaps(np.asarray(tracks, dtype=np.float64), np.asarray(orders, dtype=np.int64))
+
+
+@njit(cache=True)
+def _gaps(tracks, orders):  # pragma: no cover - compiled
+    out = np.empty((tracks.shape[0], len(orders)))
+    for t in range(tracks.shape[0]):
+        for r in range(len(orders)):
+            a, b, c = orders[r, 0], orders[r, 1], orders[r, 2]
+            x, y, z = tracks[t, a, 0] - tracks[t, c, 0], tracks[t, a, 1] - tracks[t, c, 1], tracks[t, a, 2] - tracks[t, c, 2]
+            u, v, w = tracks[t, b, 0] - tracks[t, c, 0], tracks[t, b, 1] - tracks[t, c, 1], tracks[t, b, 2] - tracks[t, c, 2]
+            out[t, r] = np.sqrt((x * x + y * y) + z * z) - np.sqrt((u * u + v * v) + w * w)
+    return out
 
 
 def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, orders: np.ndarray) -> bool:
@@ -826,10 +859,21 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
 
 
 @njit(cache=True)
+def _hold(tracks, holder, points, frames, slots, m, f):  # pragma: no cover - compiled
+    """Label m given to fragment f's points at `slots` of `frames`, or over them taken (f = -1)."""
+    for i in range(len(frames)):
+        t = frames[i]
+        for k in range(3):
+            tracks[t, m, k] = points[t, slots[i], k] if f >= 0 else np.nan
+        holder[t, m] = f
+
+
+@njit(cache=True)
 def _misfit(points, tracks, holder, frames, slots, f, partners, distance, tolerance, ignore, clip,
             min_checks):  # pragma: no cover - compiled
-    """`Labelled.misfit`'s costs, in numpy's order: frame by frame, partner by partner, and their
-    mean as np.mean sums them (`_pairwise_sum`), so that the value is the same to the bit."""
+    """`Labelled.misfit`'s costs, in numpy's order: frame by frame, partner by partner (those of
+    `partners` that are none, -1, left out), and their mean as np.mean sums them (`_pairwise_sum`),
+    so that the value is the same to the bit."""
     cost = np.empty(len(frames) * len(partners))
     seen = np.zeros(len(partners), dtype=np.bool_)
     n = 0
@@ -837,6 +881,8 @@ def _misfit(points, tracks, holder, frames, slots, f, partners, distance, tolera
         t, j = frames[i], slots[i]
         for k in range(len(partners)):
             b = partners[k]
+            if b < 0:
+                continue
             held = holder[t, b]
             if np.isnan(tracks[t, b, 0]) or held == f or np.isnan(tolerance[k]):
                 continue
@@ -937,7 +983,8 @@ def _index(points, ids, labels, n_markers):  # pragma: no cover - compiled
             if f >= 0:
                 start[f + 1] += 1
                 if labels[f] >= 0:
-                    tracks[t, labels[f]] = points[t, j]
+                    for k in range(3):  # coordinate by coordinate: a row's slice costs as much again as the whole loop
+                        tracks[t, labels[f], k] = points[t, j, k]
                     holder[t, labels[f]] = f
     for f in range(len(labels)):
         start[f + 1] += start[f]

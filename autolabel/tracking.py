@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from autolabel.jit import njit
 
 from autolabel.assignment import linear_sum_assignment
 from autolabel.fill import squared_distances
@@ -570,12 +570,11 @@ def _pair_costs(track_a, track_b, expected_a, expected_b, starts, stops):  # pra
 
 
 def overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
-    """The members (fragment ids) grouped into blocks whose spans chain together in time."""
-    blocks: list[list[int]] = []
-    end = -1
-    for f in members[np.argsort(span[members, 0], kind="stable")]:
-        if not blocks or span[f, 0] > end:
-            blocks.append([])
-        blocks[-1].append(f)
-        end = max(end, span[f, 1]) if len(blocks[-1]) > 1 else span[f, 1]
-    return [np.array(block) for block in blocks]
+    """The members (fragment ids) grouped into blocks whose spans chain together in time, by
+    start: a block ends where the next member starts after every member so far has ended."""
+    if not len(members):
+        return []
+    order = members[np.argsort(span[members, 0], kind="stable")]
+    ended = np.maximum.accumulate(span[order, 1])
+    bounds = [0, *(np.flatnonzero(span[order[1:], 0] > ended[:-1]) + 1).tolist(), len(order)]
+    return [order[a:b] for a, b in zip(bounds[:-1], bounds[1:])]  # a third of np.split's time
