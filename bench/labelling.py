@@ -114,14 +114,15 @@ def loso(name: str) -> tuple[list[str], dict[str, Loso]]:
         print(f"  {name}: audit findings in the ground truth, mended for the audited row: " + "; ".join(
             f"{f['trial']} {'/'.join(f['labels'])} frames {f['start']}-{f['stop']}" for f in findings))
         mended = {s: [corrected(t, findings) for t in group] for s, group in named.items()}
-        scores |= leave_one_subject_out(mended, {"markers": markers}, {AUDITED: HARSH}, progress=progress)
+        audited = {AUDITED: HARSH} | {f"{c}, truth as audited": o for c, o in conditions.items() if o.get("as_recorded")}
+        scores |= leave_one_subject_out(mended, {"markers": markers}, audited, progress=progress)
     return markers, scores
 
 
 def print_loso(results: dict[str, tuple[list[str], dict[str, Loso]]]) -> None:
     """One row per held-out subject, the worst and all subjects, per dataset and condition; then
     the reflections' cost and the issue's targets."""
-    print(f"{'data':<8} {'markers':>7} {'capture':<26} {'held out':<18} {'right':>8} {'wrong':>7} {'missing':>7} "
+    print(f"{'data':<8} {'markers':>7} {'capture':<44} {'held out':<18} {'right':>8} {'wrong':>7} {'missing':>7} "
           f"{'review':>7} {'flagged':>7} {'w<=m':>4} {'extra':>5}")
     for name, (markers, conditions) in results.items():
         for condition, scores in conditions.items():
@@ -129,39 +130,40 @@ def print_loso(results: dict[str, tuple[list[str], dict[str, Loso]]]) -> None:
             named += [(f"worst: {scores.worst['subject']}", scores.worst), ("all subjects", scores.total)]
             for held_out, r in named:
                 extra = r.get("extra_labelled", "")
-                print(f"{name:<8} {len(markers):>7} {condition:<26} {held_out:<18} {r['correct']:>8.3%} {r['wrong']:>7.3%} "
+                print(f"{name:<8} {len(markers):>7} {condition:<44} {held_out:<18} {r['correct']:>8.3%} {r['wrong']:>7.3%} "
                       f"{r['missing']:>7.3%} {r['review_recall']:>7.1%} {r['flagged']:>7.1%} "
                       f"{'yes' if r['wrong'] <= r['missing'] else 'NO':>4} {extra:>5}")
     print("review: wrong samples inside the report's review ranges; flagged: frames inside them; "
           "w<=m: wrong at most missing; extra: samples of points outside the marker set that carry a label")
     print()
-    print(f"{'target (issue 16)':<66} {'value':>9} {'target':>9}")
+    print(f"{'target (issue 16)':<92} {'value':>9} {'target':>9}")
     for name, (_, conditions) in results.items():
         harsh = conditions["harsh"]
         worst_right, worst_wrong = (">= 99.5 %", "<= 0.1 %") if name == "opencap" else (">= 99.9 %", "<= 0.05 %")
-        print(f"{name + ', harsh: worst subject right':<66} {harsh.worst['correct']:>9.3%} {worst_right:>9}")
-        print(f"{name + ', harsh: worst subject wrong (most wrong)':<66} "
+        print(f"{name + ', harsh: worst subject right':<92} {harsh.worst['correct']:>9.3%} {worst_right:>9}")
+        print(f"{name + ', harsh: worst subject wrong (most wrong)':<92} "
               f"{max(r['wrong'] for r in harsh.rows):>9.3%} {worst_wrong:>9}")
         if name != "opencap":
-            print(f"{name + ', harsh: all subjects right':<66} {harsh.total['correct']:>9.3%} {'>= 99.95 %':>9}")
-        print(f"{name + ', harsh: review recall, all subjects':<66} {harsh.total['review_recall']:>9.1%} {'>= 95 %':>9}")
-        print(f"{name + ', harsh: frames flagged, most of any subject':<66} "
+            print(f"{name + ', harsh: all subjects right':<92} {harsh.total['correct']:>9.3%} {'>= 99.95 %':>9}")
+        print(f"{name + ', harsh: review recall, all subjects':<92} {harsh.total['review_recall']:>9.1%} {'>= 95 %':>9}")
+        print(f"{name + ', harsh: frames flagged, most of any subject':<92} "
               f"{max(r['flagged'] for r in harsh.rows):>9.1%} {'<= 5 %':>9}")
         if AUDITED in conditions:
-            print(f"{name + ', harsh, truth as audited: worst subject right':<66} "
+            print(f"{name + ', harsh, truth as audited: worst subject right':<92} "
                   f"{conditions[AUDITED].worst['correct']:>9.3%} {worst_right:>9}")
-            print(f"{name + ', harsh, truth as audited: worst subject wrong (most wrong)':<66} "
+            print(f"{name + ', harsh, truth as audited: worst subject wrong (most wrong)':<92} "
                   f"{max(r['wrong'] for r in conditions[AUDITED].rows):>9.3%} {worst_wrong:>9}")
         if "harsh without reflections" in conditions:
             without = conditions["harsh without reflections"]
             lost = max(a["correct"] - b["correct"] for a, b in zip(without.rows, harsh.rows))
-            print(f"{name + ': right lost to 3 stationary reflections, most of any subject':<66} "
+            print(f"{name + ': right lost to 3 stationary reflections, most of any subject':<92} "
                   f"{100 * lost:>7.3f} pt {'<= 0.1 pt':>9}")
-        recorded = next((c for c in conditions if c.startswith("as recorded")), None)
-        if recorded:
+        for recorded in (c for c in conditions if c.startswith("as recorded")):
             scores = conditions[recorded]
-            print(f"{name + ', ' + recorded + ': worst subject right':<66} {scores.worst['correct']:>9.3%} {'>= 99.9 %':>9}")
-            print(f"{name + ', ' + recorded + ': samples of extra points labelled':<66} "
+            print(f"{name + ', ' + recorded + ': worst subject right':<92} {scores.worst['correct']:>9.3%} {'>= 99.9 %':>9}")
+            print(f"{name + ', ' + recorded + ': worst subject wrong (most wrong)':<92} "
+                  f"{max(r['wrong'] for r in scores.rows):>9.3%} {'<= 0.05 %':>9}")
+            print(f"{name + ', ' + recorded + ': samples of extra points labelled':<92} "
                   f"{scores.total['extra_labelled']:>9} {'0':>9}")
 
 
