@@ -208,11 +208,12 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
 @dataclass(frozen=True)
 class Calibration:
     """The subject's own geometry, measured on one of its labelled trials (the session's static
-    trial): its pairs' distances, tetrahedra `[T, 4]` of rigid markers with the handedness
-    `[T]` they have on this subject, whose plates may sit turned from the training subjects',
-    and the training `orders` that hold on this subject."""
+    trial): tetrahedra `[T, 4]` of rigid markers with the handedness `[T]` they have on this
+    subject, whose plates may sit turned from the training subjects', and the training `orders`
+    that hold on this subject. Its distances are not taken: a static pose's forearm distances,
+    off in movement, took a running forearm's radius label to its ulna (running subjects 03 and
+    04: 99.9 and 99.5 % right with them, 99.99 and 99.94 % as without the static trial)."""
 
-    reference: Reference
     tetrahedra: np.ndarray
     handedness: np.ndarray
     orders: np.ndarray
@@ -220,30 +221,22 @@ class Calibration:
 
 STATIC_MISFIT = 2.5  # a static trial whose labelling breaks the training distances more (`shape_misfit`) calibrates nothing
 # (on five running static trials: 1.2-2.3 as truly labelled, 3.3-5.4 as labelled by models that had never seen the pose)
-# A static pose is one pose: pairs across a joint or on skin sit up to 40 mm off their distance in
-# movement there, and flat tetrahedra turn. So a static trial calibrates only the pairs that keep
-# their distance within STATIC_STEADY (sd, mm) in training, cluster plates and bony segments, and
-# the tetrahedra whose handedness is at least STATIC_HANDED, of markers that fit the training
-# distances (`_fits_prior`). (On a running trial, with all pairs and tetrahedra: 90 % right
-# against 97 % without the static trial. With these, on six harsh captures of three subjects:
-# the same or better with the static trial as the lab labelled it, 98.2 to 100 % on one; the
-# same, better, or on one subject 1.5-2 points worse, with the static trial as labelled by the
-# model, whose upper-arm plates were swapped in it: check a static trial before it calibrates.)
-STATIC_STEADY = 3.0
+# A static pose is one pose: flat tetrahedra turn in it. So a static trial calibrates the
+# tetrahedra whose handedness is at least STATIC_HANDED, of markers that fit the training
+# distances (`_fits_prior`), and keeps the training's that it does not turn.
 STATIC_HANDED = 0.3
 
 
 def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
-    """The subject's `Calibration` from its labelled trajectories `[F, M, 3]`: the calibrated
-    steady pairs (`calibrate`, with the tolerance of a new subject's movement), every
+    """The subject's `Calibration` from its labelled trajectories `[F, M, 3]`: every
     tetrahedron of mutual partners whose handedness is clear in this trial (and the training's
-    that it does not turn), and the training orders that hold in it by ORDERED / 2 or more. None when the
-    labelling itself breaks the training subjects' distances (`STATIC_MISFIT`): a calibration
-    from wrong labels would spread them."""
+    that it does not turn), and the training orders that hold in it by ORDERED / 2 or more. None
+    when the labelling itself breaks the training subjects' distances (`STATIC_MISFIT`): a
+    calibration from wrong labels would spread them."""
     if shape_misfit(geometry, tracks) > STATIC_MISFIT:
         return None
     partners = geometry.partners
-    fits, prior = _fits_prior(geometry, tracks)
+    fits = _fits_prior(geometry, tracks)
     partnered = _partnered(partners)
     mutual = partnered & partnered.T
     sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
@@ -255,19 +248,11 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
         warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra and orders never seen whole: all NaN
         median = np.nanmedian(volumes(sample, tetrahedra), axis=0)
         held = np.nanmedian(_order_gaps(sample, geometry.orders), axis=0)
-    clear = (np.abs(np.nan_to_num(median)) >= STATIC_HANDED) & fits[tetrahedra].all(axis=1)
-    own = calibrate(geometry, tracks)  # a static pose barely moves: its spread says little of a movement's
-    steady = ~np.isnan(own.distance) & (geometry.within <= STATIC_STEADY) & fits[:, None] & fits[np.maximum(partners, 0)]
-    steady &= np.abs(own.distance - prior.distance) <= 2 * prior.tolerance  # narrows the prior, never overrules it
-    reference = Reference(partners, np.where(steady, own.distance, np.nan),
-                          np.where(steady, np.maximum(own.tolerance, 2 * geometry.within + 3.0), np.nan))
-    # and the training's tetrahedra that this trial does not turn (too flat here to count on their own)
-    kept = ~np.isin(_keys(geometry.tetrahedra), _keys(tetrahedra[clear]))
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
         turned = np.nanmedian(volumes(sample, geometry.tetrahedra), axis=0) * geometry.handedness < 0
-    kept &= ~turned
-    return Calibration(reference, np.concatenate([tetrahedra[clear], geometry.tetrahedra[kept]]),
+    clear = (np.abs(np.nan_to_num(median)) >= STATIC_HANDED) & fits[tetrahedra].all(axis=1)
+    # and the training's tetrahedra that this trial does not turn (too flat here to count on their own)
+    kept = ~np.isin(_keys(geometry.tetrahedra), _keys(tetrahedra[clear])) & ~turned
+    return Calibration(np.concatenate([tetrahedra[clear], geometry.tetrahedra[kept]]),
                        np.concatenate([np.sign(median[clear]).astype(np.int64), geometry.handedness[kept]]),
                        geometry.orders[held >= ORDERED / 2])
 
@@ -285,16 +270,16 @@ def _partnered(partners: np.ndarray) -> np.ndarray:
     return out
 
 
-def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> tuple[np.ndarray, Reference]:
+def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> np.ndarray:
     """Which markers `[M]` of labelled trajectories keep the training subjects' distances (scaled
-    to this subject) to their partners: median clipped squared z-score at most GOOD; and those
-    distances. A marker labelled wrong in a static trial breaks them, and calibrates nothing."""
+    to this subject) to their partners: median clipped squared z-score at most GOOD. A marker
+    labelled wrong in a static trial breaks them, and calibrates nothing."""
     fit = _prior_misfits(geometry, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
     if fit is None:
-        return np.zeros(len(geometry.partners), dtype=bool), geometry.prior()
+        return np.zeros(len(geometry.partners), dtype=bool)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # markers never seen: all NaN
-        return np.nanmedian(fit[0], axis=(0, 2)) <= GOOD, fit[1]
+        return np.nanmedian(fit[0], axis=(0, 2)) <= GOOD
 
 
 def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
@@ -435,25 +420,21 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry can judge a labelled fragment, its fit is the fragment's confidence.
 
-    With the `subject`'s own calibration (from its static trial), its distances stand in for the
-    training subjects' where labels move (not where labels are exchanged or contested: a static
-    pose's forearm distances, off in movement, hid a forearm plate's exchange), and its handedness and
-    orders for theirs. What finally unlabels a
-    fragment is the calibration on this capture's own frames: a static pose's distances, off by
-    up to 40 mm in movement for some pairs, unlabelled good fragments (on running, 5 % of one
-    trial's samples).
+    With the `subject`'s own calibration (from its static trial), its handedness and orders
+    stand in for the training subjects'; its distances do not (see `Calibration`). What finally
+    unlabels a fragment is the calibration on this capture's own frames.
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
     plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
-    _follow_prior(state, geometry, plausible, subject)
+    _follow_prior(state, geometry, plausible)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     orders = geometry.orders if subject is None else subject.orders
     for _ in range(SWAP_PASSES):  # an order's swap can leave a tetrahedron mirrored, and the other way round
         if not (_unmirror(state, *handed, orders) | _unreverse(state, orders)):
             break
-    prior = _scaled_prior(state, geometry, None)
+    prior = _scaled_prior(state, geometry)
     _unscramble(state, geometry, costs, plausible, prior)
     _contest(state, plausible, prior)
     reference = _follow_calibration(state, geometry, plausible)
@@ -467,14 +448,13 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     return Labelling(state.labels, confidence)
 
 
-def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
-                  subject: Calibration | None) -> None:
-    """Move labels where the training subjects' distances, scaled to this subject (or the
-    `subject`'s own, where calibrated), fit another fragment far better; the best move first,
+def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> None:
+    """Move labels where the training subjects' distances, scaled to this subject, fit another
+    fragment far better; the best move first,
     since one that fits well may free the label another needs. A labelled fragment moves only
     when its own label fits it poorly."""
     labels, span = state.labels, state.spans
-    prior = _scaled_prior(state, geometry, subject)
+    prior = _scaled_prior(state, geometry)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
     labels_of = [set(row.tolist()) for row in plausible]
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
@@ -529,9 +509,8 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
 
-def _scaled_prior(state: Labelled, geometry: Geometry, subject: Calibration | None) -> Reference:
-    """The training subjects' distances scaled to this subject's size as labelled (or the
-    `subject`'s own, where calibrated): each segment's (a group of mutual partners) by its own
+def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
+    """The training subjects' distances scaled to this subject's size as labelled: each segment's (a group of mutual partners) by its own
     size where its pairs agree on it (a labelling one marker along does not), within
     SEGMENT_SCALE of the whole subject's. A foot may be a sixth larger than the training's in a
     subject no taller than they: on opencap subjectB, scaled by the whole subject, the network's
@@ -551,8 +530,7 @@ def _scaled_prior(state: Labelled, geometry: Geometry, subject: Calibration | No
         size = np.median(ratios)
         if np.median(np.abs(ratios - size)) <= SEGMENT_AGREE * size:  # the pairs agree on the segment's size
             scale[pairs] = np.clip(size, whole / SEGMENT_SCALE, whole * SEGMENT_SCALE)
-    prior = geometry.prior(scale)
-    return prior if subject is None else _preferring(subject.reference, prior)
+    return geometry.prior(scale)
 
 
 SEGMENT_SCALE = 1.25  # a segment's size, relative to the whole subject's, is taken within this factor
@@ -708,13 +686,6 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
             if best is not None:
                 state.move(int(f), best)
     return calibrate(geometry, state.tracks)
-
-
-def _preferring(first: Reference, then: Reference) -> Reference:
-    """`first`'s distances and tolerances where it has them, `then`'s elsewhere."""
-    known = ~np.isnan(first.distance)
-    return Reference(first.partners, np.where(known, first.distance, then.distance),
-                     np.where(known, first.tolerance, then.tolerance))
 
 
 def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray) -> int | None:

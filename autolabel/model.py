@@ -424,10 +424,10 @@ def _is_torch_file(file: str | os.PathLike | BinaryIO) -> bool:
 def _calibration_report(static: Trial | None, subject: geometry.Calibration | None) -> Calibration:
     """Which calibration decided the labels, for the report."""
     if subject is not None:
-        return Calibration(source="static trial", file=static.name, pairs=int((~np.isnan(subject.reference.distance)).sum()),
-                           note="")
+        return Calibration(source="static trial", file=static.name,
+                           checks=len(subject.tetrahedra) + len(subject.orders), note="")
     note = "" if static is None else "the static trial's labels break the training distances: not used"
-    return Calibration(source="own frames", file=None if static is None else static.name, pairs=None, note=note)
+    return Calibration(source="own frames", file=None if static is None else static.name, checks=None, note=note)
 
 
 def _recheck(fragments: Fragments, labelling: Labelling, ranking: np.ndarray, doubtful: np.ndarray,

@@ -32,13 +32,13 @@ class FragmentReport(TypedDict):
 
 class Calibration(TypedDict):
     """Which geometry of the subject decided the labels: `static trial` (the session's, named in
-    `file`, with the number of marker pairs it calibrated) or `own frames` (the capture's own
-    confident labels, calibrated while labelling); `note` says why a static trial given was not
-    used."""
+    `file`, with the number of tetrahedra and distance orders it calibrated: `checks`) or `own
+    frames` (the capture's own confident labels, calibrated while labelling); `note` says why a
+    static trial given was not used."""
 
     source: str
     file: str | None
-    pairs: int | None
+    checks: int | None
     note: str
 
 

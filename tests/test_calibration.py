@@ -53,7 +53,7 @@ def test_a_static_trial_calibrates_the_subject_and_the_report_says_so(model, run
     hardly seen) is not used, and the report says why."""
     static = running("subject02", "static.trc")
     mislabelled, static_report = model.label(simulate(static, model.markers_, seed=1, profiles=()).capture)
-    assert static_report["calibration"] == {"source": "own frames", "file": None, "pairs": None, "note": ""}
+    assert static_report["calibration"] == {"source": "own frames", "file": None, "checks": None, "note": ""}
     run = running("subject02", "Run_4.trc")
     simulated = simulate(run, model.markers_, seed=2, profiles=("occlusions", "short-ghosts"))
     scores, reports = {}, {}
@@ -61,7 +61,7 @@ def test_a_static_trial_calibrates_the_subject_and_the_report_says_so(model, run
         labelled, reports[name] = model.label(simulated.capture, static=given)
         scores[name] = score(labelled, simulated.truth, model.markers_, reports[name])
     assert reports["static"]["calibration"]["source"] == "static trial"
-    assert reports["static"]["calibration"]["file"] == "static.trc" and reports["static"]["calibration"]["pairs"] > 10
+    assert reports["static"]["calibration"]["file"] == "static.trc" and reports["static"]["calibration"]["checks"] > 10
     assert reports["mislabelled"]["calibration"]["source"] == "own frames"
     assert "not used" in reports["mislabelled"]["calibration"]["note"]
     assert scores["mislabelled"] == scores["own"]

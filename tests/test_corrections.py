@@ -63,7 +63,7 @@ def labelled(data) -> Labelled:
               "vertical_axis": "y", "heading_degrees": 0.0, "point_counts": [], "sections": [],
               "markers": {m: {"labelled": 0.0, "gaps_filled": [], "gaps_left": []} for m in markers},
               "fragments": [], "unlabelled_fragments": 0, "doubtful_frames": [[20, 40]],
-              "calibration": {"source": "own frames", "file": None, "pairs": None, "note": ""},
+              "calibration": {"source": "own frames", "file": None, "checks": None, "note": ""},
               "found": {"vertical": "y", "heading": "the mean shape", "sections": "one", "seeds": "frame 0"}}
     report["markers"][label]["gaps_filled"] = [(start, stop, "spline")]
     trial, report = correct(trial, report, markers, [])  # its report, rebuilt from the samples

@@ -106,7 +106,7 @@ def test_a_session_with_a_static_trial(database_url, db, api, worker_pool, wait_
     for name in runs:
         report, scores[name, "with"] = labelled(operator, wait_for, by_name[name]["id"], model, captures)
         assert report["calibration"]["source"] == "static trial", report["calibration"]
-        assert report["calibration"]["file"] == "static.c3d" and report["calibration"]["pairs"] > 0
+        assert report["calibration"]["file"] == "static.c3d" and report["calibration"]["checks"] > 0
         report, scores[name, "without"] = labelled(operator, wait_for, others[name]["id"], model, captures)
         assert report["calibration"]["source"] == "own frames"
     total = {way: sum(scores[name, way]["correct"] * scores[name, way]["samples"] for name in runs)
