@@ -8,7 +8,7 @@ import numpy as np
 
 from autolabel.c3dio import c3d_bytes, read_c3d
 from autolabel.trc import read_trc, trc_bytes
-from autolabel.trial import Limits, Trial, TrialError
+from autolabel.trial import Limits, Trial, TrialError, check_span
 
 
 def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str] | None = None,
@@ -17,26 +17,31 @@ def read_trial(name: str | Path, data: bytes | None = None, *, markers: list[str
 
     Positions are in mm, NaN where invalid. Without `markers` every marker is returned (C3D model
     outputs left out); with `markers`, exactly those labels in that order. Anything unreadable,
-    a capture larger than `limits` or a bad rate or coordinate raises TrialError naming the file.
+    a capture larger than `limits`, a bad rate or coordinate, or points whose span is implausible
+    for a human subject (wrong units) raises TrialError naming the file.
     """
-    path = Path(name)
+    path, shown = Path(name), str(name)  # errors name the file as given
     suffix = path.suffix.lower()
     if suffix not in (".c3d", ".trc"):
-        raise TrialError(f"{path.name}: unknown format {path.suffix!r} (expected .c3d or .trc)")
+        raise TrialError(f"{shown}: unknown format {path.suffix!r} (expected .c3d or .trc)")
     try:
         if data is None:
             data = path.read_bytes()
         if suffix == ".c3d":
-            trial = read_c3d(path.name, data, with_outputs=markers is not None, limits=limits)
+            trial = read_c3d(shown, data, with_outputs=markers is not None, limits=limits)
         else:
-            trial = read_trc(path.name, data, limits)
+            trial = read_trc(shown, data, limits)
     except TrialError:
         raise
+    except FileNotFoundError:
+        raise TrialError(f"{shown}: no such file") from None
     except Exception as error:  # c3d, struct, numpy and OS errors alike: the file is unusable
-        raise TrialError(f"{path.name}: unreadable {suffix[1:].upper()} file ({type(error).__name__}: {error})") from error
+        raise TrialError(f"{shown}: unreadable {suffix[1:].upper()} file ({type(error).__name__}: {error})") from error
     limits.check_values(trial)
     if markers is not None:
         trial = dataclasses.replace(trial, labels=list(markers), points=trial.marker_points(markers))
+    check_span(trial)
+    trial.name = path.name
     return trial
 
 

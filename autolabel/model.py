@@ -384,6 +384,8 @@ class Labeller(TrainingParams):
             with np.load(file, allow_pickle=False) as npz:
                 arrays = {key: npz[key] for key in npz.files}
             meta = json.loads(str(arrays.pop("meta")))
+        except FileNotFoundError:
+            raise ModelFileError(f"{name}: no such file") from None
         except (OSError, EOFError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile) as error:
             if _is_torch_file(file):
                 raise ModelFileError(f"{name}: a model file of format {TORCH_FORMAT} (torch), which this version "

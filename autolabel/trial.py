@@ -61,6 +61,31 @@ class Limits:
                              f"{self.max_coordinate:g} mm")
 
 
+# A human subject's markers span about 1-2 m in a frame (the shared data's trials: 0.78-1.9 m,
+# c3d-samples included); a unit off by 1000 puts them at 1-2 mm or 1-2 km. Far outside these,
+# the units are wrong. The upper bound leaves room for reflections across a large hall.
+MIN_SPAN_MM = 30.0
+MAX_SPAN_MM = 50_000.0
+
+
+def check_span(trial: Trial) -> None:
+    """Raise TrialError where the points' span (the median over frames of two or more valid
+    points of their widest range along an axis) is implausible for a human subject."""
+    import numpy as np
+
+    points = trial.points[(~np.isnan(trial.points).any(axis=2)).sum(axis=1) >= 2]
+    if not len(points):
+        return  # nothing to measure
+    span = float(np.median((np.fmax.reduce(points, axis=1) - np.fmin.reduce(points, axis=1)).max(axis=1)))
+    units = "Units" if trial.name.lower().endswith(".trc") else "POINT:UNITS"
+    if span < MIN_SPAN_MM:
+        raise TrialError(f"{trial.name}: the points span only {span:.3g} mm: values in metres with the units "
+                         f"saying mm? (set {units} to m)")
+    if span > MAX_SPAN_MM:
+        raise TrialError(f"{trial.name}: the points span {span / 1000:,.0f} m: values in mm with the units "
+                         f"saying m? (set {units} to mm)")
+
+
 @dataclass
 class Trial:
     """A capture: point labels, positions in mm (NaN where invalid) and timing.

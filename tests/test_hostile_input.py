@@ -15,7 +15,7 @@ from autolabel.c3dio import _records
 from test_io import trc_text
 
 
-def trc(labels: list[str], rows: int, rate: str = "100", cell: str = "1") -> bytes:
+def trc(labels: list[str], rows: int, rate: str = "100", cell: str = "500") -> bytes:
     """A TRC file of `rows` frames of `labels`, every coordinate `cell` but the first one's 1."""
     body = [f"{f}\t{(f - 1) / 100}\t1\t2\t3" + f"\t{cell}" * (3 * min(len(labels), 5) - 3) for f in range(1, rows + 1)]
     return trc_text(labels, body, rate)
@@ -45,6 +45,7 @@ BAD_FILES = {  # name: (content, what the 422 must say)
     "points.c3d": (trial_bytes(Trial(MANY_POINTS, np.ones((5, 10_000, 3)), rate=100.0), "c3d"),
                    "10,000 points per frame"),
     "frames.trc": (trc(["A", "B", "C"], 501), "501 frames, more than the limit of 500"),  # the setting's
+    "metres.trc": (trc(["A", "B", "C"], 10, cell="0.5"), "the points span only 2.5 mm: values in metres"),
 }
 
 

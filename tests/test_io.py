@@ -277,6 +277,22 @@ def test_a_long_capture_reads_back_exactly():
     np.testing.assert_allclose(trial.points, points.astype(np.float32), rtol=0, atol=0)
 
 
+def test_a_trial_in_metres_whose_units_say_mm_is_refused(data):
+    """A TRC of metres whose header said mm was labelled as "0.0 % of samples labelled" and
+    trained on; every reader now refuses it, naming the file and the setting to fix."""
+    run = read_trial(data / "hamner2013-running" / "subject01" / "Run_3.trc")
+    metres = dataclasses.replace(run, points=run.points / 1000)
+    with pytest.raises(TrialError, match=r"^Run_3\.trc: the points span only 1\.\d+ mm: values in metres .*"
+                                         r"\(set Units to m\)$"):
+        read_trial("Run_3.trc", trial_bytes(metres, "trc"))
+    with pytest.raises(TrialError, match=r"^Run_3\.c3d: the points span only .*\(set POINT:UNITS to m\)$"):
+        read_trial("Run_3.c3d", trial_bytes(metres, "c3d"), markers=run.labels)  # as training reads it
+    far = trc_text(["A", "B"], ["1\t0\t0\t0\t0\t90000\t0\t0"])
+    with pytest.raises(TrialError, match=r"far\.trc: the points span 90 m: values in mm .*\(set Units to mm\)"):
+        read_trial("far.trc", far)
+    assert read_trial("one.trc", trc_text(["A"], ["1\t0\t1\t2\t3"])).labels == ["A"]  # nothing to measure
+
+
 def cut(path, size):
     return path.read_bytes()[:size]
 
@@ -300,7 +316,7 @@ def test_bad_files_raise_trial_error_naming_the_file(data, name, make):
 
 
 def test_missing_file_and_unknown_format(tmp_path):
-    with pytest.raises(TrialError, match=r"absent\.c3d"):
+    with pytest.raises(TrialError, match=rf"^{re.escape(str(tmp_path))}/absent\.c3d: no such file$"):
         read_trial(tmp_path / "absent.c3d")
     with pytest.raises(TrialError, match=r"trial\.csv: unknown format"):
         read_trial("trial.csv", b"1,2,3")
@@ -375,7 +391,7 @@ def test_a_c3d_rate_of_inf_is_refused():
 def test_a_c3d_of_10000_points_is_refused_by_the_reader_and_by_the_writer():
     """Defect 3 of issue 14: it labelled for a minute, then failed writing its parameters."""
     labels = [f"a_rather_long_point_label_{i}" for i in range(10_000)]
-    many = Trial(labels, np.ones((2, 10_000, 3)), rate=100.0, name="many.c3d")
+    many = Trial(labels, np.full((2, 10_000, 3), np.arange(10_000.0)[:, None]), rate=100.0, name="many.c3d")
     with pytest.raises(TrialError, match=r"many\.c3d: the parameters of 10,000 points need \d+ blocks"):
         trial_bytes(many, "c3d")
     data = trial_bytes(dataclasses.replace(many, labels=[f"*{i}" for i in range(10_000)]), "c3d")
