@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import os
 import re
 import sys
 from pathlib import Path
@@ -138,9 +140,45 @@ def _fit(paths: list[str], params: dict):
     return Labeller(**params).fit(trials)
 
 
+def _check_outputs(inputs: list[str | None], **outputs: str | None) -> None:
+    """Before any work: refuse an output (option=path) whose folder is missing or not writable,
+    that is a folder, or that is the same file as an input or another output."""
+    taken = {Path(path).resolve(): path for path in inputs if path}
+    for option, path in outputs.items():
+        if path is None:
+            continue
+        given, resolved = f"--{option} {path}", Path(path).resolve()
+        folder = Path(path).parent
+        if not folder.is_dir():
+            raise _usage(f"{given}: no such folder {folder}")
+        if resolved.is_dir():
+            raise _usage(f"{given}: a folder, not a file")
+        if not os.access(resolved if resolved.exists() else folder, os.W_OK):
+            raise _usage(f"{given}: not writable")
+        if resolved in taken:
+            raise _usage(f"{given}: the same file as {taken[resolved]} (an output would replace it)")
+        taken[resolved] = given
+
+
+@contextlib.contextmanager
+def _whole(*paths: str | None):
+    """If writing the outputs `paths` fails part way, remove those of them it created: no partial
+    output is left (a file that was there before is never removed)."""
+    created = [Path(path) for path in paths if path and not os.path.lexists(path)]
+    try:
+        yield
+    except BaseException:
+        for path in created:
+            path.unlink(missing_ok=True)
+        raise
+
+
 def _train(args: argparse.Namespace) -> int:
+    markers_file = args.markers[1:] if args.markers and args.markers.startswith("@") else None
+    _check_outputs([*args.trials, markers_file], out=args.out)
     model = _fit(args.trials, _params(args))
-    model.save(args.out)
+    with _whole(args.out):
+        model.save(args.out)
     print(f"wrote {args.out}: {len(model.markers_)} markers, {model.metrics_['training_frames']} training frames")
     return 0
 
@@ -152,6 +190,7 @@ def _label(args: argparse.Namespace) -> int:
     from autolabel.model import Labeller
     from autolabel.params import LabelOptions
 
+    _check_outputs([args.capture, args.static, args.model], out=args.out, report=args.report)
     model = Labeller.load(args.model)
     options = LabelOptions(**_given(args, LabelOptions))
     static = model.label(read_trial(args.static), options=options)[0] if args.static else None
@@ -162,9 +201,10 @@ def _label(args: argparse.Namespace) -> int:
             bar.update(round(100 * fraction) - bar.n)
 
         labelled, report = model.label(capture, progress, options=options, static=static)
-    write_trial(args.out, labelled)
-    if args.report:
-        Path(args.report).write_text(json.dumps(report, indent=1))
+    with _whole(args.out, args.report):
+        write_trial(args.out, labelled)
+        if args.report:
+            Path(args.report).write_text(json.dumps(report, indent=1))
     share = sum(m["labelled"] for m in report["markers"].values()) / len(report["markers"])
     print(f"wrote {args.out}: {len(report['markers'])} markers, {share:.1%} of samples labelled, "
           f"{len(report['doubtful_frames'])} doubtful frame ranges")

@@ -1,9 +1,11 @@
 """The method's console commands, run as a lab engineer runs them."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -82,3 +84,64 @@ def test_usage_errors_exit_non_zero():
     result = autolabel("train", "--out", "x", "--grid", "3x2", "a.trc")
     assert result.returncode == 2 and "grid" in result.stderr
     assert np.isfinite(1.0)
+
+
+def test_a_trial_in_metres_whose_header_says_mm_is_refused(model_file, data, tmp_path):
+    """It was labelled as "0.0 % of samples labelled" (exit 0) and trained on."""
+    run = read_trial(data / "hamner2013-running" / "subject01" / "Run_3.trc")
+    metres = tmp_path / "RUN.trc"
+    write_trial(metres, dataclasses.replace(run, points=run.points / 1000))
+    for args in (("train", "--out", tmp_path / "m.model", metres),
+                 ("label", "--model", model_file, metres, "--out", tmp_path / "x.c3d")):
+        result = autolabel(*args)
+        assert result.returncode == 2, result.stderr
+        assert f"error: {metres}: the points span only 1." in result.stderr and "(set Units to m)" in result.stderr
+    assert not (tmp_path / "m.model").exists() and not (tmp_path / "x.c3d").exists()
+
+
+def test_output_folders_are_checked_before_any_work(tmp_path):
+    """Training ran to the end before `--out` failed; `label` left its C3D when `--report` failed."""
+    junk = tmp_path / "junk.model"
+    junk.write_bytes(b"junk")
+    result = autolabel("train", "--out", "/nonexist/m.model", tmp_path / "absent.trc")  # no trial is read
+    assert result.returncode == 2 and "error: --out /nonexist/m.model: no such folder /nonexist\n" in result.stderr
+    half = tmp_path / "half.c3d"
+    result = autolabel("label", "--model", junk, tmp_path / "absent.trc", "--out", half, "--report", "/nonexist/r.json")
+    assert result.returncode == 2 and "error: --report /nonexist/r.json: no such folder /nonexist\n" in result.stderr
+    assert not half.exists()
+    result = autolabel("label", "--model", junk, tmp_path / "absent.trc", "--out", tmp_path)
+    assert result.returncode == 2 and f"error: --out {tmp_path}: a folder, not a file\n" in result.stderr
+
+
+def test_an_output_whose_writing_fails_leaves_no_other_output(model_file, data, tmp_path):
+    capture = tmp_path / "capture.trc"
+    write_trial(capture, read_trial(data / "hamner2013-running" / "subject08" / "Run_2.trc"))
+    out = tmp_path / "labelled.c3d"
+    result = autolabel("label", "--model", model_file, capture, "--out", out, "--report", "/dev/full")
+    assert result.returncode == 2 and "No space left on device" in result.stderr
+    assert not out.exists() and capture.exists() and Path("/dev/full").exists()
+
+
+def test_an_output_never_replaces_an_input_or_another_output(tmp_path):
+    capture = tmp_path / "X.trc"
+    capture.write_bytes(b"the raw capture")
+    junk = tmp_path / "junk.model"
+    junk.write_bytes(b"junk")
+    result = autolabel("label", "--model", junk, capture, "--out", "X.trc", cwd=tmp_path)
+    assert result.returncode == 2 and f"error: --out X.trc: the same file as {capture} " in result.stderr
+    result = autolabel("train", "--out", "./X.trc", capture, cwd=tmp_path)
+    assert result.returncode == 2 and f"error: --out ./X.trc: the same file as {capture} " in result.stderr
+    assert capture.read_bytes() == b"the raw capture"
+    result = autolabel("label", "--model", junk, capture, "--out", "same", "--report", "../" + tmp_path.name + "/same",
+                       cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    assert f"error: --report ../{tmp_path.name}/same: the same file as --out same " in result.stderr
+    assert not (tmp_path / "same").exists()
+
+
+def test_missing_files_are_named_as_given(tmp_path):
+    (tmp_path / "sub").mkdir()
+    result = autolabel("label", "--model", "nope.model", "sub/x.trc", "--out", "x.c3d", cwd=tmp_path)
+    assert result.returncode == 2 and result.stderr == "autolabel: error: nope.model: no such file\n"
+    result = autolabel("train", "--out", "m.model", "sub/absent.trc", cwd=tmp_path)
+    assert result.returncode == 2 and result.stderr == "autolabel: error: sub/absent.trc: no such file\n"
