@@ -1,6 +1,7 @@
 # PostgreSQL, a one-shot migration, the API and any number of workers:
 #   docker compose up -d --scale worker=4
-# Set POSTGRES_PASSWORD in the environment or in .env.
+# Set POSTGRES_PASSWORD in the environment or in .env. Of the settings, only those below are
+# passed on from there (README, "Deploy"); API_PORT is the host port of the API.
 x-autolabel: &autolabel
   build: .
   image: autolabel
@@ -45,7 +46,7 @@ services:
       <<: *env
       AUTOLABEL_MAX_UPLOAD_BYTES: ${AUTOLABEL_MAX_UPLOAD_BYTES:-536870912}
     ports:
-      - "${AUTOLABEL_PORT:-8000}:8000"
+      - "${API_PORT:-8000}:8000"
     healthcheck:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/v1/health', timeout=3)"]
       interval: 10s

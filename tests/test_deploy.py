@@ -150,3 +150,16 @@ def test_metrics_are_read_from_the_job_table(db):
     total = float(re.search(r'_duration_seconds_sum\{kind="label"\} (\S+)', text).group(1))
     assert total == pytest.approx(102.3, abs=0.01)
     assert 'kind="train",le=' not in text, "a running job has no duration yet"
+
+
+def test_the_readme_names_every_setting_compose_passes_on(compose):
+    """The README said every setting could go in `.env`, and called compose's host port
+    AUTOLABEL_PORT, the port `autolabel serve` listens on."""
+    readme = (ROOT / "README.md").read_text()
+    deploy = readme[readme.index("## Deploy"):readme.index("## Web UI")]
+    passed = set(re.findall(r"\$\{(\w+)", (ROOT / "docker-compose.yml").read_text()))
+    assert {"POSTGRES_PASSWORD", "AUTOLABEL_WORKER_CONCURRENCY"} <= passed
+    assert [name for name in passed if f"`{name}`" not in deploy] == []
+    settings = {name for service in compose["services"].values() for name in service.get("environment", {})}
+    for name in passed - {"POSTGRES_PASSWORD"}:  # a setting keeps its name; others are compose's own
+        assert (name in settings) == name.startswith("AUTOLABEL_"), name

@@ -28,11 +28,13 @@ def test_the_readme_walkthrough(database_url, start_api_server, worker_pool, api
     worker_pool(database_url, 2)
     env = {**os.environ, "AUTOLABEL_URL": server.url, "AUTOLABEL_KEY": api_keys["admin"],
            "DATA": str(data)}
-    script = "set -euo pipefail\n" + readme_block("sh walkthrough")
+    script = "set -euo pipefail\n" + readme_block("sh walkthrough") + readme_block("sh review")
     done = subprocess.run(["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True,
                           text=True, timeout=600)
     assert done.returncode == 0, f"{done.stdout}\n{done.stderr}"
     assert re.search(r"job \d+: succeeded\n.*\n.*job \d+: succeeded", done.stdout), done.stdout
+    promoted = re.search(r'^\{"id":\d+,"file_name":"Run_3.labelled.c3d","subject":"subject08"\}$', done.stdout, re.M)
+    assert promoted and '"edits":4,' in done.stdout, done.stdout  # the review block's correction, promoted
 
     labels = read_trial(data / "hamner2013-running" / "subject01" / "Run_3.trc").labels
     labelled = read_trial(tmp_path / "labelled.c3d")
