@@ -66,14 +66,17 @@ class Limits:
 # the units are wrong. The upper bound leaves room for reflections across a large hall.
 MIN_SPAN_MM = 30.0
 MAX_SPAN_MM = 50_000.0
+SPAN_FRAMES = 1000  # frames, evenly spaced, that the span's median is taken over (all in a short trial)
 
 
 def check_span(trial: Trial) -> None:
     """Raise TrialError where the points' span (the median over frames of two or more valid
-    points of their widest range along an axis) is implausible for a human subject."""
+    points, SPAN_FRAMES at most, of their widest range along an axis) is implausible for a human
+    subject."""
     import numpy as np
 
-    points = trial.points[(~np.isnan(trial.points).any(axis=2)).sum(axis=1) >= 2]
+    points = trial.points[:: max(1, -(-trial.n_frames // SPAN_FRAMES))]
+    points = points[(~np.isnan(points).any(axis=2)).sum(axis=1) >= 2]
     if not len(points):
         return  # nothing to measure
     span = float(np.median((np.fmax.reduce(points, axis=1) - np.fmin.reduce(points, axis=1)).max(axis=1)))
