@@ -139,7 +139,7 @@ def partner_distances(partners: np.ndarray, tracks: np.ndarray) -> np.ndarray:
     """Distances `[F, M, K]` from every marker of trajectories `[F, M, 3]` to its partners `[M, K]`
     (NaN: no partner), their squares summed per coordinate in the order numpy's sum over the
     last axis adds them."""
-    return _partner_distances(np.asarray(partners, dtype=np.int64), np.asarray(tracks, dtype=np.float64))
+    return _partner_distances(np.asarray(partners, dtype=np.int64), np.ascontiguousarray(tracks, dtype=np.float64))
 
 
 @njit(cache=True)
