@@ -14,7 +14,6 @@ import numpy as np
 from autolabel import fill, geometry, review, tracking
 from autolabel.assignment import pair_frames
 from autolabel.intervals import pack, runs
-from autolabel.jit import njit
 from autolabel.network import MarkerNet, sensor_readings, torch_layers
 from autolabel.normalise import body_radius, box, centroids, detect_vertical, on_body, principal_heading, rotation
 from autolabel.params import LabelOptions, TrainingParams, check
