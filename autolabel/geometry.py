@@ -815,18 +815,19 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
     judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
     agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
     mirrored = judged & both[either]
-    out = []
-    for block in blocks:
-        inside = (frames >= state.spans[block, 0].min()) & (frames <= state.spans[block, 1].max())
-        votes = mirrored[inside]
-        if votes.sum() < VOTES:
-            continue
-        as_labelled = agree[inside][votes].mean()
-        now = agree[inside][judged[inside]].mean()
-        swapped = agree_swapped[inside][judged_swapped[inside]].mean() if judged_swapped[inside].any() else 0.0
-        if as_labelled <= FLIPPED and swapped >= 1 - FLIPPED / 2 and swapped > now:
-            out.append(block)
-    return out
+    first = np.searchsorted(frames, [state.spans[block, 0].min() for block in blocks], side="left")
+    last = np.searchsorted(frames, [state.spans[block, 1].max() for block in blocks], side="right")
+
+    def count(flags: np.ndarray) -> np.ndarray:  # the (frame, tetrahedron) flags in each block's frames
+        running = np.concatenate([[0], np.cumsum(flags.sum(axis=1))])
+        return running[last] - running[first]
+
+    votes, seen_swapped = count(mirrored), count(judged_swapped)
+    with np.errstate(invalid="ignore", divide="ignore"):  # blocks without votes are not judged
+        as_labelled, now = count(agree & mirrored) / votes, count(agree & judged) / count(judged)
+        swapped = np.where(seen_swapped > 0, count(agree_swapped & judged_swapped) / seen_swapped, 0.0)
+    chosen = (votes >= VOTES) & (as_labelled <= FLIPPED) & (swapped >= 1 - FLIPPED / 2) & (swapped > now)
+    return [block for block, swap in zip(blocks, chosen) if swap]
 
 
 @njit(cache=True)
