@@ -14,7 +14,7 @@ from itertools import combinations, permutations
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.tracking import Fragments, Labelling, overlapping_blocks
+from autolabel.tracking import Fragments, Labelling, block_spans, overlapping_blocks
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
@@ -722,8 +722,8 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> bool:
     for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
         pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
-        firsts = np.searchsorted(frames, [state.spans[block, 0].min() for block in blocks], side="left")
-        lasts = np.searchsorted(frames, [state.spans[block, 1].max() for block in blocks], side="right")
+        starts, ends = block_spans(state.spans, blocks)
+        firsts, lasts = np.searchsorted(frames, starts, side="left"), np.searchsorted(frames, ends, side="right")
         k = 0  # the blocks from k on are judged on the tallies as they are now
         while k < len(blocks) and (hits := np.flatnonzero(_reversed(running[lasts[k:]] - running[firsts[k:]],
                                                                       pair, len(orders)))).size:
@@ -815,8 +815,8 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
     judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
     agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
     mirrored = judged & both[either]
-    first = np.searchsorted(frames, [state.spans[block, 0].min() for block in blocks], side="left")
-    last = np.searchsorted(frames, [state.spans[block, 1].max() for block in blocks], side="right")
+    starts, ends = block_spans(state.spans, blocks)
+    first, last = np.searchsorted(frames, starts, side="left"), np.searchsorted(frames, ends, side="right")
 
     def count(flags: np.ndarray) -> np.ndarray:  # the (frame, tetrahedron) flags in each block's frames
         running = np.concatenate([[0], np.cumsum(flags.sum(axis=1))])

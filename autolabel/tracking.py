@@ -531,9 +531,8 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
         blocks = overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
         if not blocks:
             continue
-        members, first = np.concatenate(blocks), np.cumsum([0] + [len(block) for block in blocks[:-1]])
-        starts = np.minimum.reduceat(span[members, 0], first)
-        stops = np.maximum.reduceat(span[members, 1], first) + 1
+        starts, last = block_spans(span, blocks)
+        stops = last + 1
         direct, swapped = _pair_costs(tracks[a], tracks[b], expected[a], expected[b], starts, stops)
         for i in np.flatnonzero(swapped < clear * direct):  # blocks never share frames: each on its own
             labels[blocks[i]] = np.where(labels[blocks[i]] == a, b, a)
@@ -567,6 +566,14 @@ def _pair_costs(track_a, track_b, expected_a, expected_b, starts, stops):  # pra
                     direct[i] += (relative - offset) ** 2
                     swapped[i] += (relative + offset) ** 2
     return direct, swapped
+
+
+def block_spans(span: np.ndarray, blocks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The first and the last frame of each block of fragments (see `overlapping_blocks`)."""
+    if not blocks:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    members, first = np.concatenate(blocks), np.cumsum([0] + [len(block) for block in blocks[:-1]])
+    return np.minimum.reduceat(span[members, 0], first), np.maximum.reduceat(span[members, 1], first)
 
 
 def overlapping_blocks(span: np.ndarray, members: np.ndarray) -> list[np.ndarray]:
