@@ -91,6 +91,6 @@ def test_the_command_prints_the_findings_per_trial_and_exits_0(data, walking, tm
     broken = tmp_path / "broken.c3d"
     broken.write_bytes(b"not a c3d file")
     refused = autolabel("audit", *paths, broken)
-    assert refused.returncode == 2 and refused.stderr.startswith("autolabel: error: broken.c3d: ")
+    assert refused.returncode == 2 and refused.stderr.startswith(f"autolabel: error: {broken}: ")  # the file as given
     alone = autolabel("audit", copy)
     assert alone.returncode == 2 and "two trials or more" in alone.stderr
