@@ -27,7 +27,7 @@ from typing import TypedDict
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn, volumes
+from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn, partnered, segments, volumes
 from autolabel.intervals import runs
 from autolabel.trial import Trial
 
@@ -120,12 +120,10 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
     the swaps, within the markers of the tetrahedra whose handedness is the opposite of the
     subject's other trials, that give every tetrahedron among those markers the handedness of
     the others and keep the distances of the rigid pairs among them (`MIRROR_DISTANCE`)."""
-    partnered = np.zeros((len(geometry.partners),) * 2, dtype=bool)
-    for m, row in enumerate(geometry.partners):
-        partnered[m, row[row >= 0]] = True
-    mutual = partnered & partnered.T
-    tetrahedra = np.array([q for q in combinations(range(len(mutual)), 4)
-                           if all(mutual[a, b] for a, b in combinations(q, 2))], dtype=np.int64).reshape(-1, 4)
+    rigid = partnered(geometry.partners)
+    mutual = rigid & rigid.T
+    tetrahedra = np.array(sorted({q for group in segments(geometry.partners) for q in combinations(sorted(group), 4)}),
+                          dtype=np.int64).reshape(-1, 4)  # every four mutual partners lie in one segment
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # markers a trial lacks
         handedness = np.array([np.nanmedian(volumes(p[:: max(1, len(p) // SAMPLE)], tetrahedra), axis=0)

@@ -237,8 +237,8 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
         return None
     partners = geometry.partners
     fits = _fits_prior(geometry, tracks)
-    partnered = _partnered(partners)
-    mutual = partnered & partnered.T
+    rigid = partnered(partners)
+    mutual = rigid & rigid.T
     sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
     found = {tuple(sorted((m, int(b), int(c), int(d))))
              for m, row in enumerate(partners) for b, c, d in combinations(row[row >= 0], 3)
@@ -262,7 +262,7 @@ def _keys(tetrahedra: np.ndarray) -> np.ndarray:
     return (tetrahedra.astype(np.int64) * np.array([1 << 48, 1 << 32, 1 << 16, 1])).sum(axis=1)
 
 
-def _partnered(partners: np.ndarray) -> np.ndarray:
+def partnered(partners: np.ndarray) -> np.ndarray:
     """`[M, M]`: whether marker m has marker b among its `partners` `[M, K]`."""
     out = np.zeros((len(partners),) * 2, dtype=bool)
     rows = np.repeat(np.arange(len(partners)), partners.shape[1])
@@ -510,8 +510,9 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
 
 
 def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
-    """The training subjects' distances scaled to this subject's size as labelled: each segment's (a group of mutual partners) by its own
-    size where its pairs agree on it (a labelling one marker along does not), within
+    """The training subjects' distances scaled to this subject's size as labelled: each
+    segment's (a group of mutual partners) by its own size where its pairs agree on it (a
+    labelling one marker along does not), within
     SEGMENT_SCALE of the whole subject's. A foot may be a sixth larger than the training's in a
     subject no taller than they: on opencap subjectB, scaled by the whole subject, the network's
     toe broke the prior and the fifth metatarsal head fitted it."""
@@ -522,7 +523,7 @@ def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
         seen = nanmedian(partner_distances(geometry.partners, tracks)) / geometry.distance
     scale = np.full(geometry.partners.shape, whole)
-    for group in _segments(geometry.partners):
+    for group in segments(geometry.partners):
         pairs = np.isin(np.arange(len(scale)), group)[:, None] & np.isin(geometry.partners, group)
         ratios = seen[pairs][np.isfinite(seen[pairs])]
         if len(ratios) < 3:
@@ -537,10 +538,10 @@ SEGMENT_SCALE = 1.25  # a segment's size, relative to the whole subject's, is ta
 SEGMENT_AGREE = 0.03  # ... where its pairs' ratios to the training distances agree within this share (median)
 
 
-def _segments(partners: np.ndarray) -> list[list[int]]:
+def segments(partners: np.ndarray) -> list[list[int]]:
     """The maximal groups of three or more mutual rigid partners: a segment's or a plate's markers."""
-    partnered = _partnered(partners)
-    mutual = partnered & partnered.T
+    rigid = partnered(partners)
+    mutual = rigid & rigid.T
     found: list[list[int]] = []
 
     def extend(group: list[int], candidates: set[int], excluded: set[int]) -> None:  # Bron-Kerbosch
@@ -562,9 +563,9 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     better (`_exchanged`). A cluster labelled in a cycle (ulna as radius, radius as elbow, elbow
     as ulna) passes every check that follows, since the capture calibrates itself on its own labels."""
     n = len(geometry.partners)
-    partnered = _partnered(geometry.partners)
-    depends = partnered | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
-    mutual = partnered & partnered.T
+    rigid = partnered(geometry.partners)
+    depends = rigid | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
+    mutual = rigid & rigid.T
     pairs = [(a, int(b)) for a in range(n) for b in geometry.partners[a] if b > a and mutual[a, b]]
     groups = pairs + [(a, b, int(c)) for a, b in pairs for c in geometry.partners[a] if c > b and mutual[b, c]]
     length = state.spans[:, 1] - state.spans[:, 0] + 1
@@ -739,11 +740,18 @@ def _reversed(counts: np.ndarray, pair: np.ndarray, n_orders: int) -> np.ndarray
     """Which blocks `[B]` the tallies `counts` `[B, 2 * n_orders]` (see `_unreverse`) find with the
     orders `pair` reversed: judged on VOTES frames in all, at most FLIPPED of the orders judged on
     enough frames (two at least) holding on most of theirs."""
+    votes, judged, holding = _order_votes(counts, pair, n_orders)
+    with np.errstate(invalid="ignore", divide="ignore"):  # no order judged: not reversed
+        return (votes >= VOTES) & (judged >= 2) & (holding / judged <= FLIPPED)
+
+
+def _order_votes(counts: np.ndarray, pair: np.ndarray, n_orders: int) -> tuple[np.ndarray, ...]:
+    """From tallies `counts` `[B, 2 * n_orders]` (each order's judged frames, then those it holds
+    in), per block: the judged frames of the orders `pair` in all, how many of them are judged on
+    VOTES / 4 frames or more, and how many of those hold on most of theirs."""
     votes, holds = counts[:, pair], counts[:, n_orders + pair]
     enough = votes >= VOTES / 4
-    judged, holding = enough.sum(axis=1), ((holds > votes / 2) & enough).sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):  # no order judged: not reversed
-        return (votes.sum(axis=1) >= VOTES) & (judged >= 2) & (holding / judged <= FLIPPED)
+    return votes.sum(axis=1), enough.sum(axis=1), ((holds > votes / 2) & enough).sum(axis=1)
 
 
 def _order_gaps(tracks: np.ndarray, orders: np.ndarray) -> np.ndarray:
@@ -780,16 +788,16 @@ def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, o
 
 
 def _orders_hold(state: Labelled, orders: np.ndarray, a: int, b: int, block: np.ndarray) -> bool:
-    """Whether most of the `orders` between labels a and b, two at least, hold over the block's
-    frames as labelled (each judged as in `_unreverse`)."""
+    """Whether more than 1 - FLIPPED of the `orders` between labels a and b, two at least, hold
+    over the block's frames as labelled (each judged as in `_unreverse`)."""
     pair = orders[((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a))]
     start, stop = state.spans[block, 0].min(), state.spans[block, 1].max() + 1
     frames = np.unique(np.linspace(start, stop - 1, min(stop - start, CALIBRATION_FRAMES)).astype(int))
     gap = _order_gaps(state.tracks[frames], pair)
     judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
-    votes = judged.sum(axis=0)
-    holding = ((judged & (gap > 0)).sum(axis=0) > votes / 2)[votes >= VOTES / 4]
-    return len(holding) >= 2 and holding.mean() > 1 - FLIPPED
+    counts = np.concatenate([judged.sum(axis=0), (judged & (gap > 0)).sum(axis=0)])[None]
+    _, judged_orders, holding = _order_votes(counts, np.arange(len(pair)), len(pair))
+    return bool(judged_orders[0] >= 2 and holding[0] > (1 - FLIPPED) * judged_orders[0])
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:
