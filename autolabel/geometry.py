@@ -436,7 +436,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
             break
     prior = _scaled_prior(state, geometry)
     _unscramble(state, geometry, costs, plausible, prior)
-    _contest(state, plausible, prior)
+    _contest(state, costs, plausible, prior)
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
@@ -632,7 +632,7 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
     return None if best is None else best[1]
 
 
-def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> None:
+def _contest(state: Labelled, costs: np.ndarray, plausible: list[np.ndarray], prior: Reference) -> None:
     """Leave out the labels that an unlabelled fragment contests: one that the network finds
     plausible for a label and that lives beside the label's holder for at least PERSISTENT of
     the holder's frames (a marker the set lacks, left on all trial beside one it resembles).
@@ -643,7 +643,9 @@ def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> 
     better than LUA1 does). A calibration from this capture's own labels cannot judge: it
     learned the distances of whichever point held the label. Judged on two partners or more:
     one distance cannot tell two points of a segment apart (a toe from a fifth metatarsal head,
-    by the heel)."""
+    by the heel): there, where the rival fits the one distance (or cannot be judged, and the
+    holder does not fit it) and the network (`costs`) finds the rival about as near (within
+    TIE), the label is left out too."""
     labels, span = state.labels, state.spans
     length = span[:, 1] - span[:, 0] + 1
     rivals = np.flatnonzero((labels < 0) & (length >= MOVE_FRAMES))
@@ -656,10 +658,15 @@ def _contest(state: Labelled, plausible: list[np.ndarray], prior: Reference) -> 
                     continue
                 held, n_held = state.misfit(f, m, prior, (g,), common)
                 rival, n_rival = state.misfit(g, m, prior, (f,), common)
-                if held <= GOOD or min(n_held, n_rival) < 2:
-                    continue
-                if rival <= BAD and rival < CLEAR * held:
+                if min(n_held, n_rival) < 2:  # the rival fits the one distance, or only the holder is judged, badly
+                    alike = rival <= GOOD if n_rival else not (n_held and held <= GOOD)
+                    if alike and costs[g, m] <= costs[f, m] + TIE:
+                        state.move(f, -1)
+                elif held > GOOD and rival <= BAD and rival < CLEAR * held:
                     state.move(f, -1)
+
+
+TIE = 0.05  # network costs this close (15 mm of the reach, on average) cannot tell two points apart
 
 
 def _relabel(state: Labelled, block: np.ndarray, labels: np.ndarray) -> None:

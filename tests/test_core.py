@@ -381,6 +381,9 @@ def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, sp
      "R_FAL"),
     # running's RTH2 took RTH1, whose two partners both points keep about as badly
     ("hamner2013-running", ["Run_*.trc"], ["RTH2"], "Run_2.trc", "RTH2", "RTH1"),
+    # subject03's LMT5 (which subject04's Run_5 lacks) took LTOE: the toe's one partner, the
+    # heel, fits both about as well, and the network finds both about as near
+    ("hamner2013-running", ["Run_*.trc"], ["RTH2"], "subject03/Run_2.trc", "LMT5", "LTOE"),
 ])
 def test_a_marker_the_set_lacks_loses_the_label_it_took(data, data_set, patterns, left_out, trial, extra, label):
     """A point outside the marker set, beside a marker all trial, holds that marker's label (as
@@ -392,8 +395,7 @@ def test_a_marker_the_set_lacks_loses_the_label_it_took(data, data_set, patterns
     from autolabel.tracking import Fragments, Labelling
 
     groups = read_dataset(data / data_set, patterns)
-    subject = next(s for s, group in groups.items() if any(t.name.endswith(trial) for t in group))
-    test = next(t for t in groups[subject] if t.name.endswith(trial))
+    subject, test = next((s, t) for s, group in groups.items() for t in group if f"{s}/{t.name}".endswith(trial))
     others = [t for s, group in groups.items() if s != subject for t in group]
     markers = [m for m in test.labels if m not in left_out and all(m in t.labels for t in others + [test])]
     points = np.ascontiguousarray(test.marker_points(markers + [extra]))
