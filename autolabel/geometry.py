@@ -8,7 +8,7 @@ geometry disposes.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import combinations, permutations
 
 import numpy as np
@@ -54,7 +54,7 @@ class Geometry:
     within: np.ndarray
     tetrahedra: np.ndarray
     handedness: np.ndarray
-    orders: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))  # models before it: none
+    orders: np.ndarray
 
     def prior(self, scale: float | np.ndarray = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale` (one, or
@@ -509,6 +509,14 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
 
 
+def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:
+    """The subject's size relative to the training subjects': the median ratio of its
+    calibrated pair distances (`calibrate`, of labelled trajectories `[F, M, 3]`) to theirs
+    (1.0 where none is calibrated)."""
+    ratio = calibrate(geometry, tracks).distance / geometry.distance
+    return float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0
+
+
 def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
     """The training subjects' distances scaled to this subject's size as labelled: each
     segment's (a group of mutual partners) by its own size where its pairs agree on it (a
@@ -516,8 +524,7 @@ def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
     SEGMENT_SCALE of the whole subject's. A foot may be a sixth larger than the training's in a
     subject no taller than they: on opencap subjectB, scaled by the whole subject, the network's
     toe broke the prior and the fifth metatarsal head fitted it."""
-    ratio = calibrate(geometry, state.tracks).distance / geometry.distance
-    whole = float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0
+    whole = relative_size(geometry, state.tracks)
     tracks = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN

@@ -22,8 +22,9 @@ from autolabel.tracking import Fragments, Labelling
 from autolabel.trial import Trial, TrialError
 
 Progress = Callable[[float, str], None]
-FORMAT = "autolabel-model/2"  # an npz file: the arrays, and "meta", JSON of everything else
+FORMAT = "autolabel-model/3"  # an npz file: the arrays, and "meta", JSON of everything else
 TORCH_FORMAT = "autolabel-model/1"  # before: a torch.save file, which only torch can read
+CAPTURE_BOX_FORMAT = "autolabel-model/2"  # before: npz, its network trained in each trial's own sensor box
 PREDICT_CHUNK = 2048  # frames per pass through the network: bounds its working memory
 MIN_EPOCH = 10_000  # augmented frames per epoch at least, so that small training sets train enough
 PROGRESS_STEPS = 10  # training steps between two progress reports (a fraction of a second each)
@@ -44,7 +45,6 @@ HEADING_FRAMES = 120  # frames, spread over the capture, whose mean shape correc
 # Procrustes corrections after the search. On five simulated captures the first turned the
 # heading by 2-12 degrees, the second by under 0.1 and the third by under 0.002.
 HEADING_CORRECTIONS = 3
-BOX_FRAMES = 2000  # frames, spread over the capture, whose quantiles bound the sensor box
 
 
 class ModelFileError(TrialError):
@@ -93,7 +93,8 @@ class Labeller(TrainingParams):
             raise TrialError(f"no training trial labels {', '.join(unseen)}")
         tracks = [trial.positions(markers) for trial in trials]  # a marker a trial lacks: hidden throughout
         torch.manual_seed(self.seed)
-        shapes, boxes, reference, radii = [], [], None, []
+        self.geometry_ = geometry.learn(tracks)
+        shapes, units, sizes, reference, radii = [], [], [], None, []
         for trial, points in zip(trials, tracks):
             vertical = self._vertical(trial, points)
             centred = points - centroids(points)[:, None]
@@ -108,12 +109,13 @@ class Labeller(TrainingParams):
             else:
                 heading = -_mean_shape_angle(np.nan_to_num(mean_shape), np.nan_to_num(reference))
             body = flat @ rotation(2, heading)
-            lo, hi = box(body, self.box_quantile)
+            sizes.append(geometry.relative_size(self.geometry_, points))
+            units.append(np.stack(box(body, self.box_quantile)) / sizes[-1])
             shapes.append(body)
-            boxes.append(np.broadcast_to(np.stack([lo, hi]), (len(body), 2, 3)))
+        self.box_ = np.mean(units, axis=0)  # the training subjects' sensor box at size 1, whatever they did
+        boxes = [np.broadcast_to(self.box_ * size, (len(body), 2, 3)) for body, size in zip(shapes, sizes)]
         self.markers_ = markers
         self.body_radius_ = max(radii)
-        self.geometry_ = geometry.learn(tracks)
         self.reference_shape_ = np.nanmean(np.concatenate(shapes), axis=0)
         pool = torch.as_tensor(np.concatenate(shapes), dtype=torch.float32)
         pool_box = torch.as_tensor(np.concatenate(boxes), dtype=torch.float32)
@@ -230,13 +232,16 @@ class Labeller(TrainingParams):
         estimates label the points frame by frame, and the heading whose labelling best keeps
         the training subjects' rigid distances wins. (The estimates' plain distance to the
         points cannot tell a standing body's front from its back: a static pose in a running
-        model faced backwards.)
+        model faced backwards.) The sensor box is the training subjects' (`box_`), scaled to this
+        subject's size as that labelling finds it (`geometry.relative_size`), not the capture's
+        own extent: a drop jump's raised arms and deep landing made its box a tenth taller than
+        walking's, and a walking model labelled one marker along down both legs.
         """
         centre = centroids(points)
         centred = points - centre[:, None]
         frames = np.flatnonzero(~np.isnan(centre[:, 0]))
         spread = lambda n: centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), n)).astype(int)]]  # noqa: E731
-        search, sample, box_sample = spread(SEARCH_FRAMES), spread(HEADING_FRAMES), spread(BOX_FRAMES)
+        search, sample = spread(SEARCH_FRAMES), spread(HEADING_FRAMES)
 
         candidates = np.radians(np.arange(0, 360, HEADING_STEP))
         heading = min(candidates, key=lambda h: geometry.shape_misfit(
@@ -244,7 +249,8 @@ class Labeller(TrainingParams):
         for _ in range(HEADING_CORRECTIONS):
             heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
-        est = self._predict(centred, turn, *box(box_sample @ turn, self.box_quantile))
+        size = geometry.relative_size(self.geometry_, self._paired(sample, turn))
+        est = self._predict(centred, turn, *(self.box_ * size))
         est += centre[:, None]  # in place: one capture-sized array fewer
         return est, float(heading)
 
@@ -260,8 +266,9 @@ class Labeller(TrainingParams):
 
     def _paired(self, centred: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """The points `[F, M, 3]` paired one to one with the network's estimates under the body
-        frame `turn`, frame by frame (optimal assignment): a labelling of the frames."""
-        est = self._predict(centred, turn, *box(centred @ turn, self.box_quantile))
+        frame `turn` (in the training subjects' box), frame by frame (optimal assignment): a
+        labelling of the frames."""
+        est = self._predict(centred, turn, *self.box_)
         slots = pair_frames(est, centred)  # [F, M], -1: none
         paired = centred[np.arange(len(centred))[:, None], np.maximum(slots, 0)]
         paired[slots < 0] = np.nan
@@ -365,7 +372,7 @@ class Labeller(TrainingParams):
         self._check_is_fitted()
         meta = {"format": FORMAT, "params": self.get_params(), "markers": self.markers_,
                 "metrics": self.metrics_, "versions": self.versions_}
-        arrays = {"reference_shape": self.reference_shape_, "body_radius": np.array(self.body_radius_),
+        arrays = {"reference_shape": self.reference_shape_, "body_radius": np.array(self.body_radius_), "box": self.box_,
                   **{f"scaling_{k}": v for k, v in self.scaling_.items()},
                   **{f"geometry_{k}": v for k, v in dataclasses.asdict(self.geometry_).items()}}
         for i, (weight, bias) in enumerate(zip(self.net_.weights, self.net_.biases)):
@@ -388,10 +395,10 @@ class Labeller(TrainingParams):
             raise ModelFileError(f"{name}: no such file") from None
         except (OSError, EOFError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile) as error:
             if _is_torch_file(file):
-                raise ModelFileError(f"{name}: a model file of format {TORCH_FORMAT} (torch), which this version "
-                                     "no longer reads: train the model again (`autolabel train`, or POST "
-                                     "/marker-sets/{id}/models)") from None
+                raise _outdated(name, f"{TORCH_FORMAT} (torch)") from None
             raise ModelFileError(f"{name}: not an autolabel model file ({error.__class__.__name__})") from None
+        if isinstance(meta, dict) and meta.get("format") == CAPTURE_BOX_FORMAT:
+            raise _outdated(name, CAPTURE_BOX_FORMAT)
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise ModelFileError(f"{name}: not an autolabel model file of format {FORMAT}")
         try:
@@ -402,13 +409,18 @@ class Labeller(TrainingParams):
             model.scaling_ = {k: arrays[f"scaling_{k}"] for k in ("in_lo", "in_hi", "out_lo", "out_hi")}
             model.reference_shape_ = arrays["reference_shape"]
             model.body_radius_ = float(arrays["body_radius"])
+            model.box_ = arrays["box"]
             model.geometry_ = geometry.Geometry(**{field.name: arrays[f"geometry_{field.name}"]
-                                                   for field in dataclasses.fields(geometry.Geometry)
-                                                   if f"geometry_{field.name}" in arrays})  # a newer field has a default
+                                                   for field in dataclasses.fields(geometry.Geometry)})
             model.markers_, model.metrics_, model.versions_ = meta["markers"], meta["metrics"], meta["versions"]
         except (KeyError, TypeError, TrialError) as error:
             raise ModelFileError(f"{name}: an incomplete autolabel model file ({error})") from None
         return model
+
+
+def _outdated(name: str, file_format: str) -> ModelFileError:
+    return ModelFileError(f"{name}: a model file of format {file_format}, which this version no longer reads: "
+                          "train the model again (`autolabel train`, or POST /marker-sets/{id}/models)")
 
 
 def _is_torch_file(file: str | os.PathLike | BinaryIO) -> bool:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -42,22 +43,21 @@ def test_a_saved_and_reloaded_model_labels_bit_for_bit_as_before(small, tmp_path
         assert {"meta", "weight_0", "bias_1", "reference_shape"} <= set(npz.files)
 
 
-def test_a_model_file_made_before_the_distance_orders_still_labels(small, tmp_path):
-    """Files saved before `Geometry.orders` existed lack it: they load, and label without orders."""
-    model, capture = small
+def test_a_model_file_of_the_capture_box_format_is_refused_with_how_to_retrain(small, tmp_path):
+    """Files saved before the subject-sized sensor box (format 2) hold a network trained in
+    each trial's own box, which labelling no longer gives it."""
+    model, _ = small
     buffer = io.BytesIO()
     model.save(buffer)
     buffer.seek(0)
     with np.load(buffer, allow_pickle=False) as npz:
-        arrays = {key: npz[key] for key in npz.files if key != "geometry_orders"}
-    assert len(arrays) == len(npz.files) - 1
+        arrays = {key: npz[key] for key in npz.files if key != "box"}
+    meta = json.loads(str(arrays.pop("meta")))
     path = tmp_path / "older.model"
     with open(path, "wb") as handle:
-        np.savez(handle, **arrays)
-    older = Labeller.load(path)
-    assert older.geometry_.orders.shape == (0, 3) and len(model.geometry_.orders)
-    labelled, _ = older.label(capture)
-    assert labelled.labels[: len(model.markers_)] == model.markers_
+        np.savez(handle, meta=np.array(json.dumps({**meta, "format": "autolabel-model/2"})), **arrays)
+    with pytest.raises(ModelFileError, match="older.model.*autolabel-model/2.*train the model again"):
+        Labeller.load(path)
 
 
 def test_a_torch_model_file_of_the_old_format_is_refused_with_how_to_retrain(tmp_path):
