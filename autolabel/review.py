@@ -14,6 +14,15 @@ from autolabel.tracking import Fragments, Labelling
 # fragments, 2 keeps every harsh running and walking capture under 5 % of its frames (1.5: 5.1 % on one).
 SPIKE = 2.0
 END_FRAMES = 2  # frames judged at either end of a fragment: the tracking takes a ghost on at its first or last
+# A sample leaves its label's path where it sits KINK times the label's median distance from the
+# midpoint of its neighbours (`_kinks`), and breaks its rigid distances there where its misfit
+# exceeds the label's median by GLITCH: a ghost or a merged point that the tracking took on for a
+# frame or two inside a fragment or at a hand-over. On the LOSO harsh running captures, with the
+# ends above, KINK 3 and GLITCH 1.5 hold 26 of the 27 wrong samples (the ends alone: 24) and flag
+# 1.24 % of frames (1.20 %); KINK 2.5: 1.38 %, KINK 4: 25 wrong samples; GLITCH 1: 1.29 %, GLITCH 2:
+# 24. On opencap and walking (truth as audited) they add 0.1 point of flagged frames at most.
+KINK = 3.0
+GLITCH = 1.5
 
 
 def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tracks: np.ndarray,
@@ -21,13 +30,19 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
     """Frames `[F]` to review: labels `decided` with less confidence than `level` (given or
     left out), labelled fragments shorter than `short` frames (ghosts and pieces of tracks,
     labelled after the network's sure fragments; not those cut by the capture's first or last
-    frame, whose length says nothing), and fragment ends that break their label's rigid
-    distances in the labelled trajectories `tracks` `[F, M, 3]`."""
+    frame, whose length says nothing), and the fragment ends and the samples off their label's
+    path that break its rigid distances in the labelled trajectories `tracks` `[F, M, 3]`."""
     span = fragments.spans
     inside = (span[:, 0] > 0) & (span[:, 1] < len(tracks) - 1)
     brief = inside & (span[:, 1] - span[:, 0] + 1 < short) & (labelling.labels >= 0)
+    reference = geometry.calibrate(learned, tracks)
+    sample = np.arange(0, len(tracks), max(1, len(tracks) // geometry.CALIBRATION_FRAMES))
+    n_markers = tracks.shape[1]
+    usual = geometry.nanmedian(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
+                                                np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers))
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
-            | _broken_ends(fragments, labelling, tracks, learned))
+            | _broken_ends(fragments, labelling, tracks, reference, usual)
+            | _glitches(tracks, reference, usual, sample))
 
 
 def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
@@ -36,17 +51,12 @@ def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
     return np.where(ids >= 0, chosen[np.maximum(ids, 0)], False).any(axis=1)
 
 
-def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
-                 learned: geometry.Geometry) -> np.ndarray:
+def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray, reference: geometry.Reference,
+                 usual: np.ndarray) -> np.ndarray:
     """Frames `[F]` where a labelled fragment, in its first or last END_FRAMES frames, keeps its
     label's distances calibrated on this capture (`geometry.calibrate`) SPIKE worse than the
-    label usually does in it."""
+    label usually does in it (its median misfit `usual` `[M]`)."""
     labelled = np.flatnonzero(labelling.labels >= 0)
-    reference = geometry.calibrate(learned, tracks)
-    n_markers = tracks.shape[1]
-    sample = np.arange(0, len(tracks), max(1, len(tracks) // geometry.CALIBRATION_FRAMES))
-    usual = geometry.nanmedian(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
-                                                np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers))
     first, last = fragments.spans[labelled, 0], fragments.spans[labelled, 1]
     frames = np.concatenate([np.minimum(first + k, last) for k in range(END_FRAMES)]
                             + [np.maximum(last - k, first) for k in range(END_FRAMES)])
@@ -55,3 +65,32 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
     out = np.zeros(len(tracks), dtype=bool)
     out[frames[excess > SPIKE]] = True
     return out
+
+
+def _glitches(tracks: np.ndarray, reference: geometry.Reference, usual: np.ndarray, sample: np.ndarray) -> np.ndarray:
+    """Frames `[F]` holding a sample off its label's path (KINK times the label's median kink
+    over the `sample` frames) that keeps the label's calibrated distances GLITCH worse than usual."""
+    kinks, midpoint = _kinks(tracks)
+    with np.errstate(invalid="ignore"):  # NaN: no sample, or a label with no midpoint
+        frames, markers = np.nonzero(kinks > KINK**2 * geometry.nanmedian(midpoint[sample]))
+    excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
+    out = np.zeros(len(tracks), dtype=bool)
+    out[frames[excess > GLITCH]] = True
+    return out
+
+
+def _kinks(tracks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Squared distances `[F, M]` of every sample of the trajectories `tracks` `[F, M, 3]` from
+    the midpoint of its neighbours, or where one is missing, from the line through the two after
+    it (else the two before; NaN where neither pair is there); and the squared distances from the
+    midpoint alone."""
+    padded = np.concatenate([np.full((2, *tracks.shape[1:]), np.nan), tracks, np.full((2, *tracks.shape[1:]), np.nan)])
+    off = tracks - (padded[1:-3] + padded[3:-1]) / 2
+    midpoint = np.einsum("fmc,fmc->fm", off, off)
+    kinks = midpoint.copy()
+    frames, markers = np.nonzero(np.isnan(midpoint) & ~np.isnan(tracks[..., 0]))  # the ends of the trajectories
+    for near, far in ((3, 4), (1, 0)):  # rows of `padded`: the two after the sample, the two before
+        off = tracks[frames, markers] - 2 * padded[frames + near, markers] + padded[frames + far, markers]
+        line = np.einsum("ec,ec->e", off, off)
+        kinks[frames, markers] = np.where(np.isnan(kinks[frames, markers]), line, kinks[frames, markers])
+    return kinks, midpoint

@@ -347,6 +347,28 @@ def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, ru
     assert reviewed(dataclasses.replace(fragments, points=ghosted))[299]
 
 
+def test_a_ghost_taken_on_for_one_frame_inside_a_fragment_lands_in_the_review_ranges(model, running):
+    """A fragment that holds a ghost 25 mm off its marker for one frame in its middle (where the
+    marker was hidden for that frame and the ghost sat within the tracking's gate): that frame
+    leaves the label's path and breaks its rigid distances, so it is reviewed; the frames beside
+    it are not."""
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    labelling = tracking.Labelling(labels, np.ones(len(labels)))
+    a = model.markers_.index("RTB2")
+    f = int(np.flatnonzero(labels == a)[np.argmax(np.diff(fragments.spans[labels == a], axis=1))])
+    t = int(fragments.spans[f].mean())
+    ghosted = fragments.points.copy()
+    ghosted[t, fragments.ids[t] == f] += [25.0, 0.0, 0.0]
+    moved = dataclasses.replace(fragments, points=ghosted)
+    reviewed = review.doubtful(moved, labelling, labelling, moved.trajectories(labelling, len(model.markers_)),
+                               model.geometry_, 6, 0.3)
+    assert reviewed[t] and not reviewed[t - 1] and not reviewed[t + 1]
+
+
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     """A marker seen again after a gap, taken at first for a neighbour that is hidden then."""
     trial = running("subject04", 3)
