@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from autolabel import geometry
+from autolabel.jit import njit
 from autolabel.tracking import Fragments, Labelling
 
 # A fragment end breaks its label's rigid distances when its misfit there (mean clipped squared
@@ -84,13 +85,37 @@ def _kinks(tracks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     the midpoint of its neighbours, or where one is missing, from the line through the two after
     it (else the two before; NaN where neither pair is there); and the squared distances from the
     midpoint alone."""
-    padded = np.concatenate([np.full((2, *tracks.shape[1:]), np.nan), tracks, np.full((2, *tracks.shape[1:]), np.nan)])
-    off = tracks - (padded[1:-3] + padded[3:-1]) / 2
-    midpoint = np.einsum("fmc,fmc->fm", off, off)
-    kinks = midpoint.copy()
-    frames, markers = np.nonzero(np.isnan(midpoint) & ~np.isnan(tracks[..., 0]))  # the ends of the trajectories
-    for near, far in ((3, 4), (1, 0)):  # rows of `padded`: the two after the sample, the two before
-        off = tracks[frames, markers] - 2 * padded[frames + near, markers] + padded[frames + far, markers]
-        line = np.einsum("ec,ec->e", off, off)
-        kinks[frames, markers] = np.where(np.isnan(kinks[frames, markers]), line, kinks[frames, markers])
+    return _kinks_compiled(np.ascontiguousarray(tracks, dtype=np.float64))
+
+
+@njit(cache=True)
+def _kinks_compiled(tracks):  # pragma: no cover - compiled
+    n_frames, n_markers = tracks.shape[0], tracks.shape[1]
+    kinks = np.full((n_frames, n_markers), np.nan)
+    midpoint = np.full((n_frames, n_markers), np.nan)
+    seen = ~np.isnan(tracks[:, :, 0])
+    for t in range(n_frames):
+        for m in range(n_markers):
+            if not seen[t, m]:
+                continue
+            before = t >= 1 and seen[t - 1, m]
+            after = t + 1 < n_frames and seen[t + 1, m]
+            if before and after:
+                near, far, weight = t + 1, t - 1, 0.5  # the midpoint of the two
+            elif after and t + 2 < n_frames and seen[t + 2, m]:
+                near, far, weight = t + 1, t + 2, -1.0  # the line through the next two: 2 near - far
+            elif before and t >= 2 and seen[t - 2, m]:
+                near, far, weight = t - 1, t - 2, -1.0
+            else:
+                continue
+            square = 0.0
+            for k in range(3):
+                if weight > 0:
+                    off = tracks[t, m, k] - (tracks[near, m, k] + tracks[far, m, k]) * weight
+                else:
+                    off = tracks[t, m, k] - 2 * tracks[near, m, k] + tracks[far, m, k]
+                square += off * off
+            kinks[t, m] = square
+            if weight > 0:
+                midpoint[t, m] = square
     return kinks, midpoint
