@@ -315,7 +315,7 @@ class Labeller(TrainingParams):
         markers, filled, gap_report = fill.fill_gaps(measured, int(round(options.max_gap * trial.rate)),
                                                      fill.spline_frames(trial.rate), ranking)
         doubtful = review.doubtful(fragments, decided, labelling, measured, self.geometry_,
-                                   options.sure_length * trial.rate, options.review_confidence)
+                                   options.sure_length * trial.rate, options.review_confidence, self.noise)
         report = Report(
             file=trial.name, frames=len(points), first_frame=trial.first_frame, rate=trial.rate,
             vertical_axis="xyz"[vertical], heading_degrees=round(float(np.degrees(heading)) % 360, 1),

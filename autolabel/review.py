@@ -16,23 +16,26 @@ from autolabel.tracking import Fragments, Labelling
 SPIKE = 2.0
 END_FRAMES = 2  # frames judged at either end of a fragment: the tracking takes a ghost on at its first or last
 # A sample leaves its label's path where it sits KINK times the label's median distance from the
-# midpoint of its neighbours (`_kinks`), and breaks its rigid distances there where its misfit
-# exceeds the label's median by GLITCH: a ghost or a merged point that the tracking took on for a
-# frame or two inside a fragment or at a hand-over. On the LOSO harsh running captures, with the
-# ends above, KINK 3 and GLITCH 1.5 hold 26 of the 27 wrong samples (the ends alone: 24) and flag
-# 1.24 % of frames (1.20 %); KINK 2.5: 1.38 %, KINK 4: 25 wrong samples; GLITCH 1: 1.29 %, GLITCH 2:
-# 24. On opencap and walking (truth as audited) they add 0.1 point of flagged frames at most.
+# midpoint of its neighbours (`_kinks`; at least KINK times the measurement noise: on the captures
+# as recorded, with no noise added, the median is 0.1-1 mm), and breaks its rigid distances there
+# where its misfit exceeds the label's median by GLITCH: a ghost or a merged point that the tracking
+# took on for a frame or two inside a fragment or at a hand-over. On the LOSO harsh running
+# captures, with the ends above, KINK 3 and GLITCH 1.5 hold 26 of the 27 wrong samples (the ends
+# alone: 24) and flag 1.24 % of frames (1.20 %); KINK 2.5: 1.38 %, KINK 4: 25 wrong samples; GLITCH
+# 1: 1.29 %, GLITCH 2: 24. On opencap and walking (truth as audited) they add 0.1 point of flagged
+# frames at most; without the noise floor, walking as recorded flagged 8.2 % of its frames (0.4 %).
 KINK = 3.0
 GLITCH = 1.5
 
 
 def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tracks: np.ndarray,
-             learned: geometry.Geometry, short: float, level: float) -> np.ndarray:
+             learned: geometry.Geometry, short: float, level: float, noise: float) -> np.ndarray:
     """Frames `[F]` to review: labels `decided` with less confidence than `level` (given or
     left out), labelled fragments shorter than `short` frames (ghosts and pieces of tracks,
     labelled after the network's sure fragments; not those cut by the capture's first or last
     frame, whose length says nothing), and the fragment ends and the samples off their label's
-    path that break its rigid distances in the labelled trajectories `tracks` `[F, M, 3]`."""
+    path that break its rigid distances in the labelled trajectories `tracks` `[F, M, 3]`;
+    `noise` (mm), the measurement noise, is the least kink a path is judged to have."""
     span = fragments.spans
     inside = (span[:, 0] > 0) & (span[:, 1] < len(tracks) - 1)
     brief = inside & (span[:, 1] - span[:, 0] + 1 < short) & (labelling.labels >= 0)
@@ -43,7 +46,7 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
                                                 np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers))
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
             | _broken_ends(fragments, labelling, tracks, reference, usual)
-            | _glitches(tracks, reference, usual, sample))
+            | _glitches(tracks, reference, usual, sample, noise))
 
 
 def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
@@ -68,12 +71,14 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
     return out
 
 
-def _glitches(tracks: np.ndarray, reference: geometry.Reference, usual: np.ndarray, sample: np.ndarray) -> np.ndarray:
+def _glitches(tracks: np.ndarray, reference: geometry.Reference, usual: np.ndarray, sample: np.ndarray,
+              noise: float) -> np.ndarray:
     """Frames `[F]` holding a sample off its label's path (KINK times the label's median kink
-    over the `sample` frames) that keeps the label's calibrated distances GLITCH worse than usual."""
+    over the `sample` frames, or the `noise` where that is less) that keeps the label's
+    calibrated distances GLITCH worse than usual."""
     kinks, midpoint = _kinks(tracks)
     with np.errstate(invalid="ignore"):  # NaN: no sample, or a label with no midpoint
-        frames, markers = np.nonzero(kinks > KINK**2 * geometry.nanmedian(midpoint[sample]))
+        frames, markers = np.nonzero(kinks > KINK**2 * np.maximum(geometry.nanmedian(midpoint[sample]), noise**2))
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
     out = np.zeros(len(tracks), dtype=bool)
     out[frames[excess > GLITCH]] = True

@@ -337,7 +337,7 @@ def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, ru
 
     def reviewed(fragments):
         tracks = fragments.trajectories(labelling, len(model.markers_))
-        return review.doubtful(fragments, labelling, labelling, tracks, model.geometry_, 6, 0.3)
+        return review.doubtful(fragments, labelling, labelling, tracks, model.geometry_, 6, 0.3, model.noise)
 
     f = int(np.flatnonzero((true_labels == a) & (fragments.spans[:, 1] == 299))[0])
     ghosted = fragments.points.copy()
@@ -365,7 +365,7 @@ def test_a_ghost_taken_on_for_one_frame_inside_a_fragment_lands_in_the_review_ra
     ghosted[t, fragments.ids[t] == f] += [25.0, 0.0, 0.0]
     moved = dataclasses.replace(fragments, points=ghosted)
     reviewed = review.doubtful(moved, labelling, labelling, moved.trajectories(labelling, len(model.markers_)),
-                               model.geometry_, 6, 0.3)
+                               model.geometry_, 6, 0.3, model.noise)
     assert reviewed[t] and not reviewed[t - 1] and not reviewed[t + 1]
 
 
