@@ -26,6 +26,15 @@ END_FRAMES = 2  # frames judged at either end of a fragment: the tracking takes 
 # frames at most; without the noise floor, walking as recorded flagged 8.2 % of its frames (0.4 %).
 KINK = 3.0
 GLITCH = 1.5
+# The first or last frame of a labelled fragment that begins and ends inside the capture (as the
+# short ones above), where its label's path kinks SEAM times as much (or the noise), is reviewed
+# whatever its distances: the label jumps there, onto another marker's point or a ghost. On the
+# LOSO harsh running captures it holds the last wrong sample (a ghost beside CLAV, 10 mm off its
+# path, that keeps its distances): 27 of 27, 1.59 % of frames flagged (1.24 %), the worst capture
+# 4.4 % (4.2 %); SEAM 3: 3.1 % (5.5 %), SEAM 5: 26 of 27. On opencap (audited): 57 wrong samples
+# more, 3.6 % of frames flagged (3.1 %); walking: the same. Judging the inner ends of fragments
+# cut by the capture's first or last frame as well flags walking's subjects 0.9-3.6 % (0-2.1 %).
+SEAM = 4.0
 
 
 def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tracks: np.ndarray,
@@ -33,8 +42,9 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
     """Frames `[F]` to review: labels `decided` with less confidence than `level` (given or
     left out), labelled fragments shorter than `short` frames (ghosts and pieces of tracks,
     labelled after the network's sure fragments; not those cut by the capture's first or last
-    frame, whose length says nothing), and the fragment ends and the samples off their label's
-    path that break its rigid distances in the labelled trajectories `tracks` `[F, M, 3]`;
+    frame, whose length says nothing), the fragment ends and the samples off their label's path
+    that break its rigid distances in the labelled trajectories `tracks` `[F, M, 3]`, and the
+    ends of those fragments where the path jumps;
     `noise` (mm), the measurement noise, is the least kink a path is judged to have."""
     span = fragments.spans
     inside = (span[:, 0] > 0) & (span[:, 1] < len(tracks) - 1)
@@ -46,7 +56,7 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
                                                 np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers))
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
             | _broken_ends(fragments, labelling, tracks, reference, usual)
-            | _glitches(tracks, reference, usual, sample, noise))
+            | _glitches(fragments, labelling, inside, tracks, reference, usual, sample, noise))
 
 
 def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
@@ -71,17 +81,24 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
     return out
 
 
-def _glitches(tracks: np.ndarray, reference: geometry.Reference, usual: np.ndarray, sample: np.ndarray,
-              noise: float) -> np.ndarray:
+def _glitches(fragments: Fragments, labelling: Labelling, inside: np.ndarray, tracks: np.ndarray,
+              reference: geometry.Reference, usual: np.ndarray, sample: np.ndarray, noise: float) -> np.ndarray:
     """Frames `[F]` holding a sample off its label's path (KINK times the label's median kink
     over the `sample` frames, or the `noise` where that is less) that keeps the label's
-    calibrated distances GLITCH worse than usual."""
+    calibrated distances GLITCH worse than usual, or the first or last frame of a labelled
+    fragment `inside` the capture `[fragments]` where the path kinks SEAM times as much."""
     kinks, midpoint = _kinks(tracks)
-    with np.errstate(invalid="ignore"):  # NaN: no sample, or a label with no midpoint
-        frames, markers = np.nonzero(kinks > KINK**2 * np.maximum(geometry.nanmedian(midpoint[sample]), noise**2))
+    usual_kink = np.maximum(geometry.nanmedian(midpoint[sample]), noise**2)  # NaN: a label with no midpoint
+    with np.errstate(invalid="ignore"):  # NaN: no sample
+        frames, markers = np.nonzero(kinks > KINK**2 * usual_kink)
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
+    judged = np.flatnonzero(inside & (labelling.labels >= 0))
+    ends, labels = fragments.spans[judged].T.ravel(), np.tile(labelling.labels[judged], 2)
+    with np.errstate(invalid="ignore"):
+        jumps = kinks[ends, labels] > SEAM**2 * usual_kink[labels]
     out = np.zeros(len(tracks), dtype=bool)
     out[frames[excess > GLITCH]] = True
+    out[ends[jumps]] = True
     return out
 
 

@@ -369,6 +369,35 @@ def test_a_ghost_taken_on_for_one_frame_inside_a_fragment_lands_in_the_review_ra
     assert reviewed[t] and not reviewed[t - 1] and not reviewed[t + 1]
 
 
+def test_a_label_that_jumps_where_its_fragment_begins_is_reviewed(model, running):
+    """A marker hidden twice, whose fragment between begins 20 mm off its own path: the label
+    jumped onto another point there. That frame is reviewed though the distances do not judge it
+    (tolerated here without limit); the fragment on its path is not reviewed there."""
+    trial = running("subject04", 4)
+    a = model.markers_.index("RTB2")
+    points = trial.marker_points(model.markers_).copy()
+    points[300:320, a] = points[400:420, a] = np.nan
+    capture, truth = simulate_capture(dataclasses.replace(trial, labels=model.markers_, points=points),
+                                      model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    labelling = tracking.Labelling(labels, np.ones(len(labels)))
+    f = int(np.flatnonzero((labels == a) & (fragments.spans[:, 0] == 320))[0])
+    calibrated = geometry.calibrate(model.geometry_, fragments.trajectories(labelling, len(model.markers_)))
+    blind = dataclasses.replace(calibrated, tolerance=np.full_like(calibrated.tolerance, np.inf))
+    inside = (fragments.spans[:, 0] > 0) & (fragments.spans[:, 1] < len(capture.points) - 1)
+
+    def reviewed(points):
+        moved = dataclasses.replace(fragments, points=points)
+        return review._glitches(moved, labelling, inside, moved.trajectories(labelling, len(model.markers_)), blind,
+                                np.zeros(len(model.markers_)), np.arange(len(points)), model.noise)
+
+    jumped = fragments.points.copy()
+    jumped[320, fragments.ids[320] == f] += [20.0, 0.0, 0.0]
+    assert reviewed(jumped)[320] and not reviewed(fragments.points)[320]
+
+
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     """A marker seen again after a gap, taken at first for a neighbour that is hidden then."""
     trial = running("subject04", 3)
