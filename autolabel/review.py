@@ -120,24 +120,23 @@ def _kinks_compiled(tracks):  # pragma: no cover - compiled
         for m in range(n_markers):
             if not seen[t, m]:
                 continue
-            before = t >= 1 and seen[t - 1, m]
-            after = t + 1 < n_frames and seen[t + 1, m]
-            if before and after:
-                near, far, weight = t + 1, t - 1, 0.5  # the midpoint of the two
-            elif after and t + 2 < n_frames and seen[t + 2, m]:
-                near, far, weight = t + 1, t + 2, -1.0  # the line through the next two: 2 near - far
-            elif before and t >= 2 and seen[t - 2, m]:
-                near, far, weight = t - 1, t - 2, -1.0
+            middle = t >= 1 and t + 1 < n_frames and seen[t - 1, m] and seen[t + 1, m]
+            if middle:
+                near, far = t + 1, t - 1
+            elif t + 2 < n_frames and seen[t + 1, m] and seen[t + 2, m]:
+                near, far = t + 1, t + 2
+            elif t >= 2 and seen[t - 1, m] and seen[t - 2, m]:
+                near, far = t - 1, t - 2
             else:
                 continue
             square = 0.0
             for k in range(3):
-                if weight > 0:
-                    off = tracks[t, m, k] - (tracks[near, m, k] + tracks[far, m, k]) * weight
-                else:
+                if middle:  # off the midpoint of the two neighbours
+                    off = tracks[t, m, k] - (tracks[near, m, k] + tracks[far, m, k]) / 2
+                else:  # off the line through the two on one side
                     off = tracks[t, m, k] - 2 * tracks[near, m, k] + tracks[far, m, k]
                 square += off * off
             kinks[t, m] = square
-            if weight > 0:
+            if middle:
                 midpoint[t, m] = square
     return kinks, midpoint
