@@ -337,7 +337,7 @@ def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, ru
 
     def reviewed(fragments):
         tracks = fragments.trajectories(labelling, len(model.markers_))
-        return review.doubtful(fragments, labelling, labelling, tracks, model.geometry_, 6, 0.3)
+        return review.doubtful(fragments, labelling, labelling, tracks, model.geometry_, 6, 0.3, model.noise)
 
     f = int(np.flatnonzero((true_labels == a) & (fragments.spans[:, 1] == 299))[0])
     ghosted = fragments.points.copy()
@@ -345,6 +345,57 @@ def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, ru
     clean = reviewed(fragments)
     assert clean.mean() <= 0.05 and not clean[299]
     assert reviewed(dataclasses.replace(fragments, points=ghosted))[299]
+
+
+def test_a_ghost_taken_on_for_one_frame_inside_a_fragment_lands_in_the_review_ranges(model, running):
+    """A fragment that holds a ghost 25 mm off its marker for one frame in its middle (where the
+    marker was hidden for that frame and the ghost sat within the tracking's gate): that frame
+    leaves the label's path and breaks its rigid distances, so it is reviewed; the frames beside
+    it are not."""
+    trial = running("subject04", 4)
+    capture, truth = simulate_capture(trial, model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    labelling = tracking.Labelling(labels, np.ones(len(labels)))
+    a = model.markers_.index("RTB2")
+    f = int(np.flatnonzero(labels == a)[np.argmax(np.diff(fragments.spans[labels == a], axis=1))])
+    t = int(fragments.spans[f].mean())
+    ghosted = fragments.points.copy()
+    ghosted[t, fragments.ids[t] == f] += [25.0, 0.0, 0.0]
+    moved = dataclasses.replace(fragments, points=ghosted)
+    reviewed = review.doubtful(moved, labelling, labelling, moved.trajectories(labelling, len(model.markers_)),
+                               model.geometry_, 6, 0.3, model.noise)
+    assert reviewed[t] and not reviewed[t - 1] and not reviewed[t + 1]
+
+
+def test_a_label_that_jumps_where_its_fragment_begins_is_reviewed(model, running):
+    """A marker hidden twice, whose fragment between begins 20 mm off its own path: the label
+    jumped onto another point there. That frame is reviewed though the distances do not judge it
+    (tolerated here without limit); the fragment on its path is not reviewed there."""
+    trial = running("subject04", 4)
+    a = model.markers_.index("RTB2")
+    points = trial.marker_points(model.markers_).copy()
+    points[300:320, a] = points[400:420, a] = np.nan
+    capture, truth = simulate_capture(dataclasses.replace(trial, labels=model.markers_, points=points),
+                                      model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    labelling = tracking.Labelling(labels, np.ones(len(labels)))
+    f = int(np.flatnonzero((labels == a) & (fragments.spans[:, 0] == 320))[0])
+    calibrated = geometry.calibrate(model.geometry_, fragments.trajectories(labelling, len(model.markers_)))
+    blind = dataclasses.replace(calibrated, tolerance=np.full_like(calibrated.tolerance, np.inf))
+    inside = (fragments.spans[:, 0] > 0) & (fragments.spans[:, 1] < len(capture.points) - 1)
+
+    def reviewed(points):
+        moved = dataclasses.replace(fragments, points=points)
+        return review._glitches(moved, labelling, inside, moved.trajectories(labelling, len(model.markers_)), blind,
+                                np.zeros(len(model.markers_)), np.arange(len(points)), model.noise)
+
+    jumped = fragments.points.copy()
+    jumped[320, fragments.ids[320] == f] += [20.0, 0.0, 0.0]
+    assert reviewed(jumped)[320] and not reviewed(fragments.points)[320]
 
 
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
