@@ -2,6 +2,8 @@
 training trials that lack a marker, and the movement kinds of trials."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -49,11 +51,12 @@ def test_the_heading_of_a_standing_subject_faces_forward(model, running):
 
 def test_a_static_trial_calibrates_the_subject_and_the_report_says_so(model, running):
     """A static trial labelled right (here as the lab labelled it) calibrates the subject; one
-    whose labels break the training distances (here as this small model labels a pose it has
-    hardly seen) is not used, and the report says why."""
+    whose labels break the training distances (here its labels given one marker along) is not
+    used, and the report says why."""
     static = running("subject02", "static.trc")
-    mislabelled, static_report = model.label(simulate(static, model.markers_, seed=1, profiles=()).capture)
+    _, static_report = model.label(simulate(static, model.markers_, seed=1, profiles=()).capture)
     assert static_report["calibration"] == {"source": "own frames", "file": None, "checks": None, "note": ""}
+    mislabelled = dataclasses.replace(static, labels=static.labels[1:] + static.labels[:1])
     run = running("subject02", "Run_4.trc")
     simulated = simulate(run, model.markers_, seed=2, profiles=("occlusions", "short-ghosts"))
     scores, reports = {}, {}
@@ -91,3 +94,19 @@ def test_leave_one_subject_out_trains_and_labels_the_kinds_asked_for(running):
         assert row["trained_on"] == [other] and row["training_frames"] == groups[other][0].n_frames
     assert set(scores["runs"].kinds) == {"running"} and set(scores["statics"].kinds) == {"static"}
     assert scores["runs, static first"].total["samples"] == scores["runs"].total["samples"]
+
+
+def test_a_walking_model_labels_a_drop_jump_of_a_new_subject(data):
+    """A drop jump's raised arms and deep landing stretch the capture's extent a tenth beyond
+    walking's: in a sensor box of the capture's own extent, a model of one subject's walking
+    labelled both legs of another subject's drop jump one marker along."""
+    folder = data / "opencap-lab-activities"
+    walks = [read_trial(p) for p in sorted((folder / "subjectA").glob("walking*.trc"))]
+    jump = read_trial(folder / "subjectB" / "DJ1.trc")
+    computed = ("R_HJC", "L_HJC", "R_HJC_reg", "L_HJC_reg")  # hip joint centres, not markers
+    markers = [m for m in walks[0].labels if m not in computed and all(m in t.labels for t in walks + [jump])]
+    model = Labeller(markers=markers, seed=1).fit(walks)
+    simulated = simulate(jump, markers, seed=0, profiles=())
+    labelled, report = model.label(simulated.capture)
+    result = score(labelled, simulated.truth, markers, report)
+    assert result["correct"] >= 0.95 and result["wrong"] <= 0.02, result
