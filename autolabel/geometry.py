@@ -14,7 +14,7 @@ from itertools import combinations, permutations
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.tracking import Fragments, Labelling, block_spans, overlapping_blocks
+from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, overlapping_blocks
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
@@ -418,7 +418,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose
     label breaks them takes the one free label that fits, or none. Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
-    the geometry can judge a labelled fragment, its fit is the fragment's confidence.
+    the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
+    confidence; elsewhere, the network's margin over the labels it could take instead (`_margin`).
 
     With the `subject`'s own calibration (from its static trial), its handedness and orders
     stand in for the training subjects'; its distances do not (see `Calibration`). What finally
@@ -443,9 +444,30 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     for f in np.flatnonzero(state.labels >= 0):
         if judged[f] and own[f] > BAD:  # it breaks the calibrated geometry still: better missing than wrong
             state.move(int(f), -1)
-        elif judged[f]:  # where the geometry can judge, its fit is the confidence
+        elif judged[f] >= 2:  # where the geometry can judge, its fit is the confidence
             confidence[f] = float(np.clip(1 - own[f] / BAD, 0, 1))
+    for f in np.flatnonzero((state.labels >= 0) & (judged < 2)):  # one distance cannot tell which end is wrong
+        confidence[f] = _margin(state, int(f), costs[f], reference, reject)
     return Labelling(state.labels, confidence)
+
+
+def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, threshold: float) -> float:
+    """How clearly the network's costs `row` give fragment f its label (`tracking.label_confidence`)
+    over the cheapest other label it could take: free over its frames and not breaking the
+    calibrated distances (misfit over BAD)."""
+    m = int(state.labels[f])
+    possible = np.full(len(row), np.inf)
+    possible[m] = row[m]
+    for r in np.argsort(row, kind="stable"):
+        if row[r] > threshold:
+            break
+        if r == m or not state.free(f, int(r)):
+            continue
+        cost, n = state.misfit(f, int(r), reference)
+        if not n or cost <= BAD:
+            possible[r] = row[r]
+            break
+    return label_confidence(possible, m, threshold)
 
 
 def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> None:

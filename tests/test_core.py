@@ -1,6 +1,7 @@
 """The labelling core on real trials: normalisation, sectioning, rectification, filling, labelling."""
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -10,7 +11,7 @@ from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, 
 from autolabel.fill import carried, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import detect_vertical, rotation
-from autolabel.simulate import score, simulate_capture
+from autolabel.simulate import score, simulate, simulate_capture
 
 
 @pytest.fixture(scope="module")
@@ -396,6 +397,28 @@ def test_a_label_that_jumps_where_its_fragment_begins_is_reviewed(model, running
     jumped = fragments.points.copy()
     jumped[320, fragments.ids[320] == f] += [20.0, 0.0, 0.0]
     assert reviewed(jumped)[320] and not reviewed(fragments.points)[320]
+
+
+def test_a_label_judged_on_one_distance_is_as_sure_as_the_network_finds_it(model, running):
+    """Subject04's left heel and toe drift up to 50 mm apart in Run_3 (the toe marker moved on the
+    shoe). With each the other's one rigid partner (as a model trained without subject04 has
+    them), that distance cannot say which of its two markers is wrong: it does not make the labels
+    doubtful. Their confidence is the network's margin over the labels they could take instead,
+    and the capture, labelled right, is hardly reviewed."""
+    heel, toe = model.markers_.index("LCAL"), model.markers_.index("LTOE")
+    partners = model.geometry_.partners.copy()
+    partners[[heel, toe]] = -1
+    partners[heel, 0], partners[toe, 0] = toe, heel
+    lone = copy.copy(model)
+    lone.geometry_ = dataclasses.replace(model.geometry_, partners=partners)
+    trial = running("subject04", 3)
+    markers = [m for m in model.markers_ if m in trial.labels]
+    simulated = simulate(trial, markers, as_recorded=True)
+    labelled, report = lone.label(simulated.capture)
+    assert score(labelled, simulated.truth, markers)["wrong"] == 0
+    foot = [f["confidence"] for f in report["fragments"] if f["label"] in ("LCAL", "LTOE")]
+    assert min(foot) >= LabelOptions().review_confidence, foot
+    assert sum(b - a for a, b in report["doubtful_frames"]) <= 0.05 * report["frames"]
 
 
 def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
