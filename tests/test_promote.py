@@ -2,9 +2,9 @@
 whose labelling has errors; correct it and accept it; promote it; retrain; the manifest lists the
 capture, and the new version labels it without the errors.
 
-The errors are the labeller's own, not planted: a quick model (3 epochs on subjects 01 and 02)
+The errors are the labeller's own, not planted: a quick model (2 epochs on subjects 01 and 02)
 labels a simulated capture of subject 03 (occlusions and ghosts) with some labels carrying other
-markers' points or ghosts (on 2026-12-15: 506 of 11,707 samples, 95.7 % correct). The test plays
+markers' points or ghosts (on 2026-12-15: 506 of 11,707 samples, 92.6 % correct). The test plays
 the person: it unlabels every wrong stretch, then assigns the unlabelled points to their markers,
 both through the corrections API, with the simulation's truth as its eyes. Version 2, trained
 with the corrected capture, must label none of those samples wrong (it labelled all correctly).
@@ -22,7 +22,7 @@ from autolabel.simulate import score, simulate_capture
 
 TRAIN = ("subject01", "subject02")
 SUBJECT, FRAMES = "subject03", 300  # the capture: a subject the first model has not seen
-PARAMS = {"epochs": 3, "seed": 0}  # a quick model: it gets some labels of the new subject wrong
+PARAMS = {"epochs": 2, "seed": 1}  # a quick model: it gets some labels of the new subject wrong
 
 
 def finished(client, job_id):

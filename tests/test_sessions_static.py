@@ -23,9 +23,11 @@ def running(data):
 
 @pytest.fixture(scope="module")
 def model(running) -> Labeller:
-    """A small model of two other subjects' runs and static trials."""
+    """A small model of two other subjects' runs and static trials (5 epochs: after 3, it labelled
+    the held-out subject's runs 86 % right and its static trial so badly that the calibration
+    from it cost 1.3 points)."""
     trials = [read_trial(running / s / name) for s in TRAINING for name in ("Run_3.trc", "static.trc")]
-    return Labeller(markers=trials[0].labels, vertical=1, epochs=3, seed=1).fit(trials)
+    return Labeller(markers=trials[0].labels, vertical=1, epochs=5, seed=1).fit(trials)
 
 
 @pytest.fixture(scope="module")
