@@ -325,15 +325,8 @@ def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, ru
     """A marker hidden for a while, whose fragment the tracking carried on to a ghost 25 mm off in
     its last frame before the gap: that frame breaks the label's rigid distances and is reviewed,
     while the true labelling flags few frames."""
-    trial = running("subject04", 4)
     a = model.markers_.index("RTB2")
-    points = trial.marker_points(model.markers_).copy()
-    points[300:320, a] = np.nan
-    capture, truth = simulate_capture(dataclasses.replace(trial, labels=model.markers_, points=points),
-                                      model.markers_, seed=10)
-    estimates, _ = model.estimate(capture.points, 1)
-    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
-    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    capture, truth, fragments, true_labels = _hidden(model, running, a, (300, 320))
     labelling = tracking.Labelling(true_labels, np.ones(len(true_labels)))
 
     def reviewed(fragments):
@@ -374,15 +367,8 @@ def test_a_label_that_jumps_where_its_fragment_begins_is_reviewed(model, running
     """A marker hidden twice, whose fragment between begins 20 mm off its own path: the label
     jumped onto another point there. That frame is reviewed though the distances do not judge it
     (tolerated here without limit); the fragment on its path is not reviewed there."""
-    trial = running("subject04", 4)
     a = model.markers_.index("RTB2")
-    points = trial.marker_points(model.markers_).copy()
-    points[300:320, a] = points[400:420, a] = np.nan
-    capture, truth = simulate_capture(dataclasses.replace(trial, labels=model.markers_, points=points),
-                                      model.markers_, seed=10)
-    estimates, _ = model.estimate(capture.points, 1)
-    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
-    labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    capture, truth, fragments, labels = _hidden(model, running, a, (300, 320), (400, 420))
     labelling = tracking.Labelling(labels, np.ones(len(labels)))
     f = int(np.flatnonzero((labels == a) & (fragments.spans[:, 0] == 320))[0])
     calibrated = geometry.calibrate(model.geometry_, fragments.trajectories(labelling, len(model.markers_)))
@@ -438,6 +424,20 @@ def test_a_doubtful_label_is_corrected_by_the_rigid_donors(model, running):
     ranking = rigid_donors(fragments.trajectories(wrong, len(model.markers_)))
     rechecked = _recheck(fragments, wrong, ranking, again, 45.0, 0.8)
     assert again.sum() == 1 and np.array_equal(rechecked.labels, true_labels) and rechecked.confidence[again][0] > 0
+
+
+def _hidden(model, running, marker: int, *gaps: tuple[int, int]):
+    """A simulated capture of subject04's run 4 with `marker` hidden over the `gaps` (start,
+    stop), its truth, its fragments and each fragment's true label."""
+    trial = running("subject04", 4)
+    points = trial.marker_points(model.markers_).copy()
+    for start, stop in gaps:
+        points[start:stop, marker] = np.nan
+    capture, truth = simulate_capture(dataclasses.replace(trial, labels=model.markers_, points=points),
+                                      model.markers_, seed=10)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    return capture, truth, fragments, _true_labels(capture.points, truth, fragments.ids, fragments.spans)
 
 
 def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, span: np.ndarray) -> np.ndarray:
