@@ -43,19 +43,24 @@ def test_a_saved_and_reloaded_model_labels_bit_for_bit_as_before(small, tmp_path
         assert {"meta", "weight_0", "bias_1", "reference_shape"} <= set(npz.files)
 
 
-def test_a_model_file_of_the_capture_box_format_is_refused_with_how_to_retrain(small, tmp_path):
-    """Files saved before the subject-sized sensor box (format 2) hold a network trained in
-    each trial's own box, which labelling no longer gives it."""
-    model, _ = small
+def capture_box_format(model: Labeller) -> bytes:
+    """`model` saved as format 2 did, before the subject-sized sensor box: no `box` array."""
     buffer = io.BytesIO()
     model.save(buffer)
     buffer.seek(0)
     with np.load(buffer, allow_pickle=False) as npz:
         arrays = {key: npz[key] for key in npz.files if key != "box"}
     meta = json.loads(str(arrays.pop("meta")))
+    older = io.BytesIO()
+    np.savez(older, meta=np.array(json.dumps({**meta, "format": "autolabel-model/2"})), **arrays)
+    return older.getvalue()
+
+
+def test_a_model_file_of_the_capture_box_format_is_refused_with_how_to_retrain(small, tmp_path):
+    """Files saved before the subject-sized sensor box (format 2) hold a network trained in
+    each trial's own box, which labelling no longer gives it."""
     path = tmp_path / "older.model"
-    with open(path, "wb") as handle:
-        np.savez(handle, meta=np.array(json.dumps({**meta, "format": "autolabel-model/2"})), **arrays)
+    path.write_bytes(capture_box_format(small[0]))
     with pytest.raises(ModelFileError, match="older.model.*autolabel-model/2.*train the model again"):
         Labeller.load(path)
 

@@ -13,9 +13,11 @@ from service.blobs import service as blobs
 from service.jobs.models import Job
 from service.jobs.queue import enqueue
 from service.markersets.models import MarkerSet
+from service.registry import service as registry
 from service.registry.models import Alias, AliasEvent, ModelVersion
 from service.sessions.models import Capture, CaptureSession, LabellingResult
 from service.trials.models import TrainingTrial
+from tests.test_model_file import capture_box_format
 
 
 @pytest.fixture(scope="module")
@@ -104,4 +106,34 @@ def test_train_then_label(database_url, db, worker_pool, wait_for, running):
     failed = wait_for(lambda: finished(db, bad_job.id), 60, what="the bad capture")
     assert (failed.state, failed.attempt) == ("failed", 1)
     assert "broken.c3d" in failed.errors[0]["error"]
+    assert pool.stop() == 0
+
+
+def test_a_label_job_with_a_model_file_of_an_older_format_fails_once_saying_how_to_retrain(
+        database_url, db, worker_pool, wait_for, running):
+    """A deployment upgraded past a model format: its stored versions' files are refused, the
+    job failing for good with the version and how to retrain."""
+    trial = read_trial(running["subject01"])
+    model = Labeller(hidden=(16,), epochs=1).fit([trial])
+    with db.transaction() as session:
+        marker_set = MarkerSet(name="running", labels=trial.labels, vertical_axis="y")
+        session.add(marker_set)
+        session.flush()
+        older = blobs.store_bytes(session, capture_box_format(model)).sha256
+        version = registry.create_version(session, marker_set.id, params=model.get_params(), artifact_sha256=older,
+                                          library_versions=model.versions_, dataset=[], metrics=model.metrics_)
+        lab = CaptureSession(marker_set_id=marker_set.id, name="monday", subject="subject03")
+        session.add(lab)
+        session.flush()
+        capture_trial = read_trial(running["subject03"])
+        capture = add_capture(session, lab, "run3.c3d", trial_bytes(capture_trial, "c3d"), capture_trial)
+        job = enqueue(session, "label", {"capture_id": capture.id})
+    pool = worker_pool(database_url, 1)
+    failed = wait_for(lambda: finished(db, job.id), 60, what="the label job")
+    assert (failed.state, failed.attempt, len(failed.errors)) == ("failed", 1, 1)
+    assert failed.errors[0]["error"].startswith(
+        f"marker set {marker_set.id}'s model version {version.version}: a model file of format autolabel-model/2, "
+        "which this version no longer reads: train the model again")
+    with db.transaction() as session:
+        assert session.scalar(select(LabellingResult)) is None
     assert pool.stop() == 0

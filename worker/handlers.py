@@ -236,7 +236,7 @@ def label(context: JobContext) -> Save:
             raise JobError(f"marker set {marker_set_id} has no such model: train one first")
         data = blobs.read(session, capture.blob_sha256)
         static = _session_static(session, capture, version)
-    model = _model(context.db, version.artifact_sha256)
+    model = _model(context.db, version.artifact_sha256, f"marker set {marker_set_id}'s model version {version.version}")
     options = LabelOptions(**payload.get("options", {}))
     progress = context.progress
     calibration = None
@@ -279,8 +279,9 @@ def schedule_tick(context: JobContext) -> Save:
 
 
 @functools.lru_cache(maxsize=4)
-def _model(db: Database, sha256: str) -> Labeller:
-    """A model artifact, loaded once per process (versions are immutable)."""
+def _model(db: Database, sha256: str, name: str) -> Labeller:
+    """A model artifact, loaded once per process (versions are immutable); an error names it `name`."""
     with db.transaction() as session:
-        data = blobs.read(session, sha256)
-    return Labeller.load(io.BytesIO(data))
+        file = io.BytesIO(blobs.read(session, sha256))
+    file.name = name
+    return Labeller.load(file)
