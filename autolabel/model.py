@@ -260,7 +260,10 @@ class Labeller(TrainingParams):
         The paired points give the subject's mean shape, whose Procrustes angle to the mean
         shape of the training trials corrects a heading known only roughly.
         """
-        shape = np.nanmean(self._paired(centred, turn) @ turn, axis=0)
+        paired = self._paired(centred, turn) @ turn
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a marker the capture lacks: never paired
+            shape = np.nanmean(paired, axis=0)
         known = ~np.isnan(shape[:, 0])
         return -_mean_shape_angle(shape[known], self.reference_shape_[known])
 
