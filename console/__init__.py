@@ -6,6 +6,7 @@ the two that start workers: `worker`, and `run` (the API and a worker pool toget
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 
 from autolabel import cli as method_cli
@@ -24,7 +25,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return method_cli.run(args)
+    code = method_cli.run(args)
+    # The process ends next: frozen, the objects numba made are not walked by the collections of
+    # the interpreter's exit (0.15 s of `autolabel label`).
+    gc.freeze()
+    return code
 
 
 def add_worker_commands(commands: argparse._SubParsersAction) -> None:
