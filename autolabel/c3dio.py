@@ -273,7 +273,7 @@ def c3d_bytes(trial: Trial) -> bytes:
     block = np.zeros((frames, 4 * n_points + analog.shape[1]), np.float32)
     block[:, 4 * n_points :] = analog
     points = block[:, : 4 * n_points].reshape(frames, n_points, 4)
-    points[..., :3] = trial.points / to_mm
+    np.divide(trial.points, to_mm, out=points[..., :3], casting="unsafe")  # in float64, stored as float32, no temporary
     # Residual word: 1 for a measured sample, 0 for a computed one, -1 (and position 0) for none.
     points[..., 3] = ~filled
     points[~valid] = (0.0, 0.0, 0.0, -1.0)
