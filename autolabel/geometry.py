@@ -14,6 +14,7 @@ from itertools import combinations, permutations
 import numpy as np
 from autolabel.jit import njit
 
+from autolabel.fill import medians
 from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, overlapping_blocks
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
@@ -315,29 +316,8 @@ def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, marker
 
 
 def nanmedian(values: np.ndarray) -> np.ndarray:
-    """np.nanmedian(values, axis=0), to the bit (the mean of the two middle values, or the
-    middle one), without its masked-array sort: NaN where a column holds no value. The columns
-    are sorted whole (numpy's vectorised sort: a quarter of the time of numba's selection), NaN
-    last; a middle value is the same whichever way it is found, but for the sign of a zero,
-    which the distances and misfits given here never have."""
-    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), int(np.prod(values.shape[1:])))
-    columns = flat.T.copy()  # one row per column, contiguous
-    columns.sort(axis=1)
-    return _sorted_medians(columns).reshape(values.shape[1:])
-
-
-@njit(cache=True)
-def _sorted_medians(rows):  # pragma: no cover - compiled
-    """The median of every row of values sorted ascending, NaN last."""
-    out = np.full(len(rows), np.nan)
-    for c in range(len(rows)):
-        n = rows.shape[1]
-        while n and np.isnan(rows[c, n - 1]):
-            n -= 1
-        if n:
-            half = n >> 1
-            out[c] = rows[c, half] if n & 1 else (rows[c, half - 1] + rows[c, half]) / 2
-    return out
+    """np.nanmedian(values, axis=0), to the bit: NaN where a column holds no value (`medians`)."""
+    return medians(values, skip_nan=True)
 
 
 class Labelled:

@@ -7,7 +7,7 @@ import numpy as np
 from autolabel.jit import njit
 
 from autolabel.assignment import linear_sum_assignment
-from autolabel.fill import squared_distances
+from autolabel.fill import frame_distances, medians
 from autolabel.intervals import runs
 from autolabel.normalise import centroids
 
@@ -526,7 +526,7 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
     tracks = _by_marker(fragments.trajectories(labelling, estimates.shape[1]))
     expected = _by_marker(np.ascontiguousarray(estimates, dtype=np.float64))
     sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
-    spread = np.median(np.sqrt(squared_distances(sample, sample)), axis=0)
+    spread = medians(frame_distances(sample), skip_nan=False)
     for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
         blocks = overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
         if not blocks:
