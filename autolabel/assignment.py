@@ -67,24 +67,23 @@ def _columns(cost):  # pragma: no cover - compiled
     col_of, row_of = np.full(n_rows, -1), np.full(n_cols, -1)
     path = np.full(n_cols, -1)  # the row each column is reached from
     shortest = np.empty(n_cols)
-    row_seen, col_seen = np.empty(n_rows, dtype=np.bool_), np.empty(n_cols, dtype=np.bool_)
-    remaining = np.empty(n_cols, dtype=np.int64)
+    row_seen = np.empty(n_rows, dtype=np.bool_)
+    remaining, seen = np.empty(n_cols, dtype=np.int64), np.empty(n_cols, dtype=np.int64)  # columns not reached, reached
     for start in range(n_rows):
-        shortest[:] = np.inf
         row_seen[:] = False
-        col_seen[:] = False
-        remaining[:] = np.arange(n_cols)[::-1]
-        n_remaining, i, low, sink = n_cols, start, 0.0, -1
+        for k in range(n_cols):
+            remaining[k], shortest[k] = n_cols - 1 - k, np.inf
+        n_remaining, n_seen, i, low, sink = n_cols, 0, start, 0.0, -1
         while sink < 0:
             row_seen[i] = True
-            lowest, index = np.inf, -1
+            lowest, index, u_i, row = np.inf, -1, u[i], reduced[i]
             for k in range(n_remaining):
                 j = remaining[k]
-                r = low + reduced[i, j] - u[i] - v[j]
-                if r < shortest[j]:
-                    path[j], shortest[j] = i, r
-                if shortest[j] < lowest or (shortest[j] == lowest and row_of[j] < 0):
-                    lowest, index = shortest[j], k
+                r, s = low + row[j] - u_i - v[j], shortest[j]
+                if r < s:
+                    path[j], shortest[j], s = i, r, r
+                if s < lowest or (s == lowest and row_of[j] < 0):
+                    lowest, index = s, k
             if lowest == np.inf:
                 raise ValueError("the cost matrix allows no assignment")
             low = lowest
@@ -93,16 +92,16 @@ def _columns(cost):  # pragma: no cover - compiled
                 sink = j
             else:
                 i = row_of[j]
-            col_seen[j] = True
+            seen[n_seen] = j
+            n_seen += 1
             n_remaining -= 1
             remaining[index] = remaining[n_remaining]
         u[start] += low
         for r in range(n_rows):
             if row_seen[r] and r != start:
                 u[r] += low - shortest[col_of[r]]
-        for j in range(n_cols):
-            if col_seen[j]:
-                v[j] -= low - shortest[j]
+        for k in range(n_seen):
+            v[seen[k]] -= low - shortest[seen[k]]
         j = sink
         while True:  # the path's columns pass one row along
             i = path[j]
