@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import combinations, permutations
 
 import numpy as np
@@ -56,6 +57,13 @@ class Geometry:
     tetrahedra: np.ndarray
     handedness: np.ndarray
     orders: np.ndarray
+
+    @cached_property
+    def segment_pairs(self) -> list[np.ndarray]:
+        """For each of the `segments`, which pairs `[M, K]` join two of its markers (worked out
+        once per model: every labelling asks twice)."""
+        return [np.isin(np.arange(len(self.partners)), group)[:, None] & np.isin(self.partners, group)
+                for group in segments(self.partners)]
 
     def prior(self, scale: float | np.ndarray = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale` (one, or
@@ -289,6 +297,11 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     A pair is calibrated when it is about as steady as in training and within the training
     subjects' range; the others are not judged on (NaN).
     """
+    return _calibrated(geometry, tracks)[0]
+
+
+def _calibrated(geometry: Geometry, tracks: np.ndarray) -> tuple[Reference, np.ndarray]:
+    """`calibrate`'s pairs, and the median distance `[M, K]` of every pair, calibrated or not."""
     d = partner_distances(geometry.partners, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
@@ -299,7 +312,8 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
     calibrated = enough & steady & usual
     tolerance = np.maximum(np.maximum(1.5 * spread, geometry.within), 2.0) + 1.0
-    return Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan))
+    return (Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan)),
+            median)
 
 
 def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, markers: np.ndarray) -> np.ndarray:
@@ -519,7 +533,13 @@ def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:
     """The subject's size relative to the training subjects': the median ratio of its
     calibrated pair distances (`calibrate`, of labelled trajectories `[F, M, 3]`) to theirs
     (1.0 where none is calibrated)."""
-    ratio = calibrate(geometry, tracks).distance / geometry.distance
+    return _size(geometry, calibrate(geometry, tracks))
+
+
+def _size(geometry: Geometry, reference: Reference) -> float:
+    """The median ratio of the `reference`'s calibrated distances to the training subjects' (1.0
+    where none is calibrated)."""
+    ratio = reference.distance / geometry.distance
     return float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0
 
 
@@ -530,14 +550,11 @@ def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
     SEGMENT_SCALE of the whole subject's. A foot may be a sixth larger than the training's in a
     subject no taller than they: on opencap subjectB, scaled by the whole subject, the network's
     toe broke the prior and the fifth metatarsal head fitted it."""
-    whole = relative_size(geometry, state.tracks)
-    tracks = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
-        seen = nanmedian(partner_distances(geometry.partners, tracks)) / geometry.distance
+    reference, median = _calibrated(geometry, state.tracks)
+    whole = _size(geometry, reference)
+    seen = median / geometry.distance  # every pair's, as sampled
     scale = np.full(geometry.partners.shape, whole)
-    for group in segments(geometry.partners):
-        pairs = np.isin(np.arange(len(scale)), group)[:, None] & np.isin(geometry.partners, group)
+    for pairs in geometry.segment_pairs:
         ratios = seen[pairs][np.isfinite(seen[pairs])]
         if len(ratios) < 3:
             continue
