@@ -4,7 +4,6 @@ from __future__ import annotations
 import numpy as np
 
 from autolabel.intervals import runs
-from autolabel.jit import njit
 
 
 SPLINE_SECONDS = 0.05  # gaps up to this long are bridged best by the spline (see score_gap_fill)
@@ -192,7 +191,7 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     rigid neighbours the closer one, which carries the marker more faithfully, comes first.
     """
     sample = points[:: max(1, len(points) // 400)]
-    d = frame_distances(sample)
+    d = np.sqrt(squared_distances(sample, sample))
     seen = ~np.isnan(d)
     together = seen.sum(axis=0)
     d = np.where(seen, d, 0.0)
@@ -204,47 +203,10 @@ def rigid_donors(points: np.ndarray) -> np.ndarray:
     return np.argsort(score, axis=1)[:, :-1]
 
 
-def medians(values: np.ndarray, skip_nan: bool) -> np.ndarray:
-    """np.median(values, axis=0) (NaN where a column holds one), or np.nanmedian with `skip_nan`
-    (NaN where it holds no value), to the bit: the mean of the two middle values, or the middle
-    one. The columns are sorted whole (numpy's vectorised sort, NaN last: a quarter of the time
-    of a selection per column); a middle value is the same whichever way it is found, but for
-    the sign of a zero, which the distances and misfits given here never have."""
-    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), int(np.prod(values.shape[1:])))
-    columns = flat.T.copy()  # one row per column, contiguous
-    columns.sort(axis=1)
-    return _sorted_medians(columns, skip_nan).reshape(values.shape[1:])
-
-
-@njit(cache=True)
-def _sorted_medians(rows, skip_nan):  # pragma: no cover - compiled
-    """The median of every row of values sorted ascending, NaN last."""
-    out = np.full(len(rows), np.nan)
-    for c in range(len(rows)):
-        n = rows.shape[1]
-        while n and np.isnan(rows[c, n - 1]):
-            n -= 1
-        if n and (skip_nan or n == rows.shape[1]):
-            half = n >> 1
-            out[c] = rows[c, half] if n & 1 else (rows[c, half - 1] + rows[c, half]) / 2
-    return out
-
-
-def frame_distances(points: np.ndarray) -> np.ndarray:
-    """Distances `[F, M, M]` between the points `[F, M, 3]` of every frame, NaN where either is
-    missing (np.linalg.norm's to the bit, without its `[F, M, M, 3]` temporary)."""
-    return _frame_distances(np.ascontiguousarray(points, dtype=np.float64))
-
-
-@njit(cache=True)
-def _frame_distances(points):  # pragma: no cover - compiled
-    out = np.empty((points.shape[0], points.shape[1], points.shape[1]))
-    for t in range(points.shape[0]):
-        for i in range(points.shape[1]):
-            for j in range(points.shape[1]):
-                x, y, z = points[t, i, 0] - points[t, j, 0], points[t, i, 1] - points[t, j, 1], points[t, i, 2] - points[t, j, 2]
-                out[t, i, j] = np.sqrt((x * x + y * y) + z * z)
-    return out
+def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared distances `[F, M, N]` between the points `a` `[F, M, 3]` and `b` `[F, N, 3]` of
+    every frame (as np.linalg.norm sums them, without its `[F, M, N, 3]` temporary)."""
+    return sum((a[:, :, None, k] - b[:, None, :, k]) ** 2 for k in range(3))
 
 
 def donors_for(points: np.ndarray, ranking: np.ndarray, start: int, stop: int, count: int = 3) -> np.ndarray:

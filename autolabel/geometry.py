@@ -15,8 +15,7 @@ from itertools import combinations, permutations
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.fill import medians
-from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, overlapping_blocks
+from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, medians, overlapping_blocks
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
