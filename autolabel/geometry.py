@@ -599,48 +599,50 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     groups = pairs + [(a, b, int(c)) for a, b in pairs for c in geometry.partners[a] if c > b and mutual[b, c]]
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     own, judged = state.own_misfits(state.labels, prior)
+    allowed = [set(row.tolist()) for row in plausible]
     doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
     for group in groups:
-        measuring = depends[:, list(group)].any(axis=1)
-        members = np.flatnonzero(np.isin(state.labels, group))
+        members = np.flatnonzero(np.logical_or.reduce([state.labels == m for m in group]))  # np.isin's, in a quarter of its time
         doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
             costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
         if not doubted[members].any():
             continue
+        measuring = depends[:, list(group)].any(axis=1)
         for block in overlapping_blocks(state.spans, members):
             if not doubted[block].any():
                 continue
-            exchanged = _exchanged(state, block, length, measuring, own, costs, plausible, prior)
+            exchanged = _exchanged(state, block, length, measuring, own, costs, allowed, prior)
             if exchanged is not None:
                 _relabel(state, block, exchanged)
                 own, judged = state.own_misfits(state.labels, prior)
 
 
 def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring: np.ndarray, own: np.ndarray,
-               costs: np.ndarray, plausible: list[np.ndarray], prior: Reference) -> np.ndarray | None:
+               costs: np.ndarray, allowed: list[set[int]], prior: Reference) -> np.ndarray | None:
     """The best exchange of the labels the fragments `block` hold, or None: the block as
     exchanged fits the `prior` distances, and either its labels broke them and the exchange saves
     the affected fragments (those of the labels `measuring` `[M]` them, in the block's time)
     BAD per frame, or the network (`costs`) finds it twice as good and the affected fragments
     fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
-    plausible to the network. `length`: every fragment's."""
+    plausible to the network (among the fragment's `allowed`). `length`: every fragment's."""
     labels = state.labels[block].copy()
     as_labelled = labels.tolist()
     held = sorted(set(as_labelled))
-    slots, allowed = [held.index(m) for m in as_labelled], [set(plausible[f].tolist()) for f in block]
+    slots, ok = [held.index(m) for m in as_labelled], [allowed[f] for f in block]
     exchanges = []  # the labels the block holds, exchanged among its fragments, each plausible
     for order in permutations(held):
         exchanged = [order[slot] for slot in slots]
-        if exchanged != as_labelled and all(m in ok for m, ok in zip(exchanged, allowed)):
+        if exchanged != as_labelled and all(m in labels_ok for m, labels_ok in zip(exchanged, ok)):
             exchanges.append(exchanged)
     if not exchanges:
         return None
-    frames = length[block].sum()
-    broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
-    network = length[block] @ costs[block, labels]
+    weights = length[block]
+    frames = weights.sum()
+    broken = weights @ own[block] > BAD * frames  # the block's labels break the distances
+    network = weights @ costs[block, labels]
     candidates = []  # (labels, whether the network finds them twice as good)
     for exchanged in exchanges:
-        preferred = length[block] @ costs[block, exchanged] <= network / 2
+        preferred = weights @ costs[block, exchanged] <= network / 2
         if preferred or broken:
             candidates.append((np.array(exchanged), preferred))
     if not candidates:
