@@ -815,13 +815,18 @@ def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, o
     """Swap two labels back in the blocks where they mirror a tetrahedron (`_mirrored`), unless
     the `orders` between the two hold there (any swap within a tetrahedron restores its handedness:
     the orders tell the wrong pair); whether any were swapped."""
-    swapped = False
+    swapped, n_frames = False, len(state.tracks)
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
+    sampled = None  # the tracks at `frames` and their tetrahedra's volumes, until a swap changes them
     for a, b in _handed_pairs(tetrahedra):
+        if sampled is None:
+            sampled = state.tracks[frames], volumes(state.tracks[frames], tetrahedra)
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
-        for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members)):
+        for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members),
+                               frames, *sampled):
             if not _orders_hold(state, orders, a, b, block):
                 _relabel(state, block, np.where(state.labels[block] == a, b, a))
-                swapped = True
+                swapped, sampled = True, None
     return swapped
 
 
@@ -845,19 +850,17 @@ def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a: int, b: int,
-              blocks: list[np.ndarray]) -> list[np.ndarray]:
+              blocks: list[np.ndarray], frames: np.ndarray, tracks: np.ndarray, volume: np.ndarray) -> list[np.ndarray]:
     """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
     swapped: the tetrahedra that hold both lose their handedness as labelled, and all that hold
-    either keep it with the two exchanged. Judged on `CALIBRATION_FRAMES` spread over the capture."""
+    either keep it with the two exchanged. Judged on the `tracks` at `frames` (`CALIBRATION_FRAMES`
+    spread over the capture), whose tetrahedra have the volumes `volume`."""
     both = (tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)
     either = np.flatnonzero((tetrahedra == a).any(axis=1) | (tetrahedra == b).any(axis=1))
-    n_frames = len(state.tracks)
-    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
-    tracks = state.tracks[frames]
     exchanged = tracks.copy()
     exchanged[:, [a, b]] = tracks[:, [b, a]]
     signs = handedness[either]
-    v, w = volumes(tracks, tetrahedra[either]), volumes(exchanged, tetrahedra[either])
+    v, w = volume[:, either], volumes(exchanged, tetrahedra[either])
     judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
     agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
     mirrored = judged & both[either]
