@@ -186,9 +186,8 @@ def _train(args: argparse.Namespace) -> int:
 def _label(args: argparse.Namespace) -> int:
     import gc
 
-    from autolabel.io import read_trial, write_trial
-
     gc.disable()  # one capture, then the process ends: its cyclic garbage can wait (0.08 s of a 30,000-frame one)
+    from autolabel.io import read_trial, write_trial
     from autolabel.model import Labeller
     from autolabel.params import LabelOptions
 

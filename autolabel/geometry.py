@@ -602,7 +602,8 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     allowed = [set(row.tolist()) for row in plausible]
     doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
     for group in groups:
-        members = np.flatnonzero(np.logical_or.reduce([state.labels == m for m in group]))  # np.isin's, in a quarter of its time
+        # np.isin's fragments, in a quarter of its time
+        members = np.flatnonzero(np.logical_or.reduce([state.labels == m for m in group]))
         doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
             costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
         if not doubted[members].any():

@@ -605,7 +605,8 @@ def _frame_distances(points):  # pragma: no cover - compiled
     for t in range(points.shape[0]):
         for i in range(points.shape[1]):
             for j in range(points.shape[1]):
-                x, y, z = points[t, i, 0] - points[t, j, 0], points[t, i, 1] - points[t, j, 1], points[t, i, 2] - points[t, j, 2]
+                x, y = points[t, i, 0] - points[t, j, 0], points[t, i, 1] - points[t, j, 1]
+                z = points[t, i, 2] - points[t, j, 2]
                 out[t, i, j] = np.sqrt((x * x + y * y) + z * z)
     return out
 
