@@ -1,6 +1,8 @@
 """Gap filling of labelled trajectories."""
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from autolabel.intervals import runs
@@ -184,14 +186,16 @@ def ramp(length: int) -> np.ndarray:
     return (np.arange(length) + 1.0)[:, None] / (length + 1)
 
 
-def rigid_donors(points: np.ndarray) -> np.ndarray:
+def rigid_donors(points: np.ndarray, distances: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
     """For every marker, the others ranked as donors `[M, M-1]`: steady distance first, then near.
 
     The score is the spread of the distance plus 2 % of its mean, so that of two nearly
     rigid neighbours the closer one, which carries the marker more faithfully, comes first.
+    `distances`, if given, measures those of every frame's points `[F, M, M]` as numpy does
+    here (labelling passes the compiled `tracking.frame_distances`; this module loads no numba).
     """
     sample = points[:: max(1, len(points) // 400)]
-    d = np.sqrt(squared_distances(sample, sample))
+    d = np.sqrt(squared_distances(sample, sample)) if distances is None else distances(sample)
     seen = ~np.isnan(d)
     together = seen.sum(axis=0)
     d = np.where(seen, d, 0.0)

@@ -307,7 +307,7 @@ class Labeller(TrainingParams):
         fragments, labelling, network_costs = tracking.hand_over(fragments, labelling, network_costs, estimates,
                                                                  options.reach, options.reject_cost)
         step(0.6, "checking fragments")
-        ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers))
+        ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers), tracking.frame_distances)
         seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))
         sure = (labelling.labels >= 0) & seeded
         labelling = _recheck(fragments, labelling, ranking, sure & (labelling.confidence < options.recheck_confidence),
