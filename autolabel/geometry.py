@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import combinations, permutations
 
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, overlapping_blocks
+from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, medians, overlapping_blocks
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
@@ -55,6 +56,13 @@ class Geometry:
     tetrahedra: np.ndarray
     handedness: np.ndarray
     orders: np.ndarray
+
+    @cached_property
+    def segment_pairs(self) -> list[np.ndarray]:
+        """For each of the `segments`, which pairs `[M, K]` join two of its markers (worked out
+        once per model: every labelling asks twice)."""
+        return [np.isin(np.arange(len(self.partners)), group)[:, None] & np.isin(self.partners, group)
+                for group in segments(self.partners)]
 
     def prior(self, scale: float | np.ndarray = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale` (one, or
@@ -288,6 +296,11 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     A pair is calibrated when it is about as steady as in training and within the training
     subjects' range; the others are not judged on (NaN).
     """
+    return _calibrated(geometry, tracks)[0]
+
+
+def _calibrated(geometry: Geometry, tracks: np.ndarray) -> tuple[Reference, np.ndarray]:
+    """`calibrate`'s pairs, and the median distance `[M, K]` of every pair, calibrated or not."""
     d = partner_distances(geometry.partners, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
@@ -298,7 +311,8 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
     usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
     calibrated = enough & steady & usual
     tolerance = np.maximum(np.maximum(1.5 * spread, geometry.within), 2.0) + 1.0
-    return Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan))
+    return (Reference(geometry.partners, np.where(calibrated, median, np.nan), np.where(calibrated, tolerance, np.nan)),
+            median)
 
 
 def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, markers: np.ndarray) -> np.ndarray:
@@ -315,25 +329,8 @@ def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, marker
 
 
 def nanmedian(values: np.ndarray) -> np.ndarray:
-    """np.nanmedian(values, axis=0), to the bit (the mean of the two middle values, or the
-    middle one), without its masked-array sort: NaN where a column holds no value."""
-    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), int(np.prod(values.shape[1:])))
-    return _nanmedian(flat).reshape(values.shape[1:])
-
-
-@njit(cache=True)
-def _nanmedian(values):  # pragma: no cover - compiled
-    out = np.full(values.shape[1], np.nan)
-    column = np.empty(values.shape[0])
-    for c in range(values.shape[1]):
-        n = 0
-        for s in range(values.shape[0]):
-            if not np.isnan(values[s, c]):
-                column[n] = values[s, c]
-                n += 1
-        if n:
-            out[c] = np.median(column[:n])  # numba's: selection, not a sort; (a + b) / 2 of the middle two
-    return out
+    """np.nanmedian(values, axis=0), to the bit: NaN where a column holds no value (`medians`)."""
+    return medians(values, skip_nan=True)
 
 
 class Labelled:
@@ -535,7 +532,13 @@ def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:
     """The subject's size relative to the training subjects': the median ratio of its
     calibrated pair distances (`calibrate`, of labelled trajectories `[F, M, 3]`) to theirs
     (1.0 where none is calibrated)."""
-    ratio = calibrate(geometry, tracks).distance / geometry.distance
+    return _size(geometry, calibrate(geometry, tracks))
+
+
+def _size(geometry: Geometry, reference: Reference) -> float:
+    """The median ratio of the `reference`'s calibrated distances to the training subjects' (1.0
+    where none is calibrated)."""
+    ratio = reference.distance / geometry.distance
     return float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else 1.0
 
 
@@ -546,14 +549,11 @@ def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
     SEGMENT_SCALE of the whole subject's. A foot may be a sixth larger than the training's in a
     subject no taller than they: on opencap subjectB, scaled by the whole subject, the network's
     toe broke the prior and the fifth metatarsal head fitted it."""
-    whole = relative_size(geometry, state.tracks)
-    tracks = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
-        seen = nanmedian(partner_distances(geometry.partners, tracks)) / geometry.distance
+    reference, median = _calibrated(geometry, state.tracks)
+    whole = _size(geometry, reference)
+    seen = median / geometry.distance  # every pair's, as sampled
     scale = np.full(geometry.partners.shape, whole)
-    for group in segments(geometry.partners):
-        pairs = np.isin(np.arange(len(scale)), group)[:, None] & np.isin(geometry.partners, group)
+    for pairs in geometry.segment_pairs:
         ratios = seen[pairs][np.isfinite(seen[pairs])]
         if len(ratios) < 3:
             continue
@@ -599,48 +599,51 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     groups = pairs + [(a, b, int(c)) for a, b in pairs for c in geometry.partners[a] if c > b and mutual[b, c]]
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     own, judged = state.own_misfits(state.labels, prior)
+    allowed = [set(row.tolist()) for row in plausible]
     doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
     for group in groups:
-        measuring = depends[:, list(group)].any(axis=1)
-        members = np.flatnonzero(np.isin(state.labels, group))
+        # np.isin's fragments, in a quarter of its time
+        members = np.flatnonzero(np.logical_or.reduce([state.labels == m for m in group]))
         doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
             costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
         if not doubted[members].any():
             continue
+        measuring = depends[:, list(group)].any(axis=1)
         for block in overlapping_blocks(state.spans, members):
             if not doubted[block].any():
                 continue
-            exchanged = _exchanged(state, block, length, measuring, own, costs, plausible, prior)
+            exchanged = _exchanged(state, block, length, measuring, own, costs, allowed, prior)
             if exchanged is not None:
                 _relabel(state, block, exchanged)
                 own, judged = state.own_misfits(state.labels, prior)
 
 
 def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring: np.ndarray, own: np.ndarray,
-               costs: np.ndarray, plausible: list[np.ndarray], prior: Reference) -> np.ndarray | None:
+               costs: np.ndarray, allowed: list[set[int]], prior: Reference) -> np.ndarray | None:
     """The best exchange of the labels the fragments `block` hold, or None: the block as
     exchanged fits the `prior` distances, and either its labels broke them and the exchange saves
     the affected fragments (those of the labels `measuring` `[M]` them, in the block's time)
     BAD per frame, or the network (`costs`) finds it twice as good and the affected fragments
     fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
-    plausible to the network. `length`: every fragment's."""
+    plausible to the network (among the fragment's `allowed`). `length`: every fragment's."""
     labels = state.labels[block].copy()
     as_labelled = labels.tolist()
     held = sorted(set(as_labelled))
-    slots, allowed = [held.index(m) for m in as_labelled], [set(plausible[f].tolist()) for f in block]
+    slots, ok = [held.index(m) for m in as_labelled], [allowed[f] for f in block]
     exchanges = []  # the labels the block holds, exchanged among its fragments, each plausible
     for order in permutations(held):
         exchanged = [order[slot] for slot in slots]
-        if exchanged != as_labelled and all(m in ok for m, ok in zip(exchanged, allowed)):
+        if exchanged != as_labelled and all(m in labels_ok for m, labels_ok in zip(exchanged, ok)):
             exchanges.append(exchanged)
     if not exchanges:
         return None
-    frames = length[block].sum()
-    broken = length[block] @ own[block] > BAD * frames  # the block's labels break the distances
-    network = length[block] @ costs[block, labels]
+    weights = length[block]
+    frames = weights.sum()
+    broken = weights @ own[block] > BAD * frames  # the block's labels break the distances
+    network = weights @ costs[block, labels]
     candidates = []  # (labels, whether the network finds them twice as good)
     for exchanged in exchanges:
-        preferred = length[block] @ costs[block, exchanged] <= network / 2
+        preferred = weights @ costs[block, exchanged] <= network / 2
         if preferred or broken:
             candidates.append((np.array(exchanged), preferred))
     if not candidates:
@@ -813,13 +816,18 @@ def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, o
     """Swap two labels back in the blocks where they mirror a tetrahedron (`_mirrored`), unless
     the `orders` between the two hold there (any swap within a tetrahedron restores its handedness:
     the orders tell the wrong pair); whether any were swapped."""
-    swapped = False
+    swapped, n_frames = False, len(state.tracks)
+    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
+    sampled = None  # the tracks at `frames` and their tetrahedra's volumes, until a swap changes them
     for a, b in _handed_pairs(tetrahedra):
+        if sampled is None:
+            sampled = state.tracks[frames], volumes(state.tracks[frames], tetrahedra)
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
-        for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members)):
+        for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members),
+                               frames, *sampled):
             if not _orders_hold(state, orders, a, b, block):
                 _relabel(state, block, np.where(state.labels[block] == a, b, a))
-                swapped = True
+                swapped, sampled = True, None
     return swapped
 
 
@@ -843,19 +851,17 @@ def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a: int, b: int,
-              blocks: list[np.ndarray]) -> list[np.ndarray]:
+              blocks: list[np.ndarray], frames: np.ndarray, tracks: np.ndarray, volume: np.ndarray) -> list[np.ndarray]:
     """The blocks (fragments holding labels a or b, overlapping in time) in which a and b are
     swapped: the tetrahedra that hold both lose their handedness as labelled, and all that hold
-    either keep it with the two exchanged. Judged on `CALIBRATION_FRAMES` spread over the capture."""
+    either keep it with the two exchanged. Judged on the `tracks` at `frames` (`CALIBRATION_FRAMES`
+    spread over the capture), whose tetrahedra have the volumes `volume`."""
     both = (tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)
     either = np.flatnonzero((tetrahedra == a).any(axis=1) | (tetrahedra == b).any(axis=1))
-    n_frames = len(state.tracks)
-    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
-    tracks = state.tracks[frames]
     exchanged = tracks.copy()
     exchanged[:, [a, b]] = tracks[:, [b, a]]
     signs = handedness[either]
-    v, w = volumes(tracks, tetrahedra[either]), volumes(exchanged, tetrahedra[either])
+    v, w = volume[:, either], volumes(exchanged, tetrahedra[either])
     judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
     agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
     mirrored = judged & both[either]
