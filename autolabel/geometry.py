@@ -203,11 +203,11 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
     tetrahedra = np.array(sorted(found), dtype=np.int64).reshape(-1, 4)
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra a trial lacks a marker of: all NaN
-        medians = np.array([np.nanmedian(volumes(points[:: max(1, len(points) // SAMPLE)], tetrahedra), axis=0)
-                            for points in trials]).reshape(len(trials), len(tetrahedra))
-    seen = ~np.isnan(medians)
-    sign = np.sign(np.nan_to_num(medians))
-    clear = np.where(seen, np.abs(np.nan_to_num(medians)) >= HANDED, True).all(axis=0)
+        trial_volumes = np.array([np.nanmedian(volumes(points[:: max(1, len(points) // SAMPLE)], tetrahedra), axis=0)
+                                  for points in trials]).reshape(len(trials), len(tetrahedra))
+    seen = ~np.isnan(trial_volumes)
+    sign = np.sign(np.nan_to_num(trial_volumes))
+    clear = np.where(seen, np.abs(np.nan_to_num(trial_volumes)) >= HANDED, True).all(axis=0)
     agreed = (np.abs(np.where(seen, sign, 0).sum(axis=0)) == seen.sum(axis=0)) & (seen.sum(axis=0) >= 2)
     keep = clear & agreed
     return tetrahedra[keep], np.where(seen, sign, 0).sum(axis=0)[keep].clip(-1, 1).astype(np.int64)
@@ -305,8 +305,8 @@ def _calibrated(geometry: Geometry, tracks: np.ndarray) -> tuple[Reference, np.n
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
-        median = nanmedian(d)
-        spread = 1.4826 * nanmedian(np.abs(d - median))
+        median = medians(d, skip_nan=True)
+        spread = 1.4826 * medians(np.abs(d - median), skip_nan=True)
     steady = spread <= 2 * geometry.within + 2.0
     usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
     calibrated = enough & steady & usual
@@ -326,11 +326,6 @@ def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, marker
     judged = ~np.isnan(z) & (partners >= 0)
     n = judged.sum(axis=1)
     return np.where(n >= 2, np.where(judged, z, 0.0).sum(axis=1) / np.maximum(n, 1), np.nan)
-
-
-def nanmedian(values: np.ndarray) -> np.ndarray:
-    """np.nanmedian(values, axis=0), to the bit: NaN where a column holds no value (`medians`)."""
-    return medians(values, skip_nan=True)
 
 
 class Labelled:
@@ -749,8 +744,7 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> bool:
     from a third marker) hold, two orders at least, each judged on the majority of
     CALIBRATION_FRAMES spread over the capture where the two distances differ by ORDERED / 2
     or more (one third marker labelled wrong cannot swap the two)."""
-    n_frames = len(state.tracks)
-    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
+    frames = _spread(0, len(state.tracks))
 
     def tallies() -> np.ndarray:  # running sums over the frames of each order's judged frames, then of those it holds in
         gap = _order_gaps(state.tracks[frames], orders)
@@ -816,8 +810,7 @@ def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, o
     """Swap two labels back in the blocks where they mirror a tetrahedron (`_mirrored`), unless
     the `orders` between the two hold there (any swap within a tetrahedron restores its handedness:
     the orders tell the wrong pair); whether any were swapped."""
-    swapped, n_frames = False, len(state.tracks)
-    frames = np.unique(np.linspace(0, n_frames - 1, min(n_frames, CALIBRATION_FRAMES)).astype(int))
+    swapped, frames = False, _spread(0, len(state.tracks))
     sampled = None  # the tracks at `frames` and their tetrahedra's volumes, until a swap changes them
     for a, b in _handed_pairs(tetrahedra):
         if sampled is None:
@@ -836,12 +829,17 @@ def _orders_hold(state: Labelled, orders: np.ndarray, a: int, b: int, block: np.
     over the block's frames as labelled (each judged as in `_unreverse`)."""
     pair = orders[((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a))]
     start, stop = state.spans[block, 0].min(), state.spans[block, 1].max() + 1
-    frames = np.unique(np.linspace(start, stop - 1, min(stop - start, CALIBRATION_FRAMES)).astype(int))
+    frames = _spread(start, stop)
     gap = _order_gaps(state.tracks[frames], pair)
     judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
     counts = np.concatenate([judged.sum(axis=0), (judged & (gap > 0)).sum(axis=0)])[None]
     _, judged_orders, holding = _order_votes(counts, np.arange(len(pair)), len(pair))
     return bool(judged_orders[0] >= 2 and holding[0] > (1 - FLIPPED) * judged_orders[0])
+
+
+def _spread(start: int, stop: int) -> np.ndarray:
+    """CALIBRATION_FRAMES frames (or all) spread evenly over `start`-`stop` (stop exclusive)."""
+    return np.unique(np.linspace(start, stop - 1, min(stop - start, CALIBRATION_FRAMES)).astype(int))
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:

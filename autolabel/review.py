@@ -5,7 +5,7 @@ import numpy as np
 
 from autolabel import geometry
 from autolabel.jit import njit
-from autolabel.tracking import Fragments, Labelling
+from autolabel.tracking import Fragments, Labelling, medians
 
 # A fragment end breaks its label's rigid distances when its misfit there (mean clipped squared
 # z-score, `geometry.misfits`) exceeds the label's median misfit in the capture by this much.
@@ -52,8 +52,8 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
     reference = geometry.calibrate(learned, tracks)
     sample = np.arange(0, len(tracks), max(1, len(tracks) // geometry.CALIBRATION_FRAMES))
     n_markers = tracks.shape[1]
-    usual = geometry.nanmedian(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
-                                                np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers))
+    usual = medians(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
+                                     np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers), skip_nan=True)
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
             | _broken_ends(fragments, labelling, tracks, reference, usual)
             | _glitches(fragments, labelling, inside, tracks, reference, usual, sample, noise))
@@ -88,7 +88,7 @@ def _glitches(fragments: Fragments, labelling: Labelling, inside: np.ndarray, tr
     calibrated distances GLITCH worse than usual, or the first or last frame of a labelled
     fragment `inside` the capture `[fragments]` where the path kinks SEAM times as much."""
     kinks, midpoint = _kinks(tracks)
-    usual_kink = np.maximum(geometry.nanmedian(midpoint[sample]), noise**2)  # NaN: a label with no midpoint
+    usual_kink = np.maximum(medians(midpoint[sample], skip_nan=True), noise**2)  # NaN: a label with no midpoint
     with np.errstate(invalid="ignore"):  # NaN: no sample
         frames, markers = np.nonzero(kinks > KINK**2 * usual_kink)
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
