@@ -25,7 +25,9 @@ CLIP = 9.0  # a check's cost is its squared z-score, clipped at 3 sd so that one
 MIN_CHECKS = 3  # a fragment is judged on at least this many (frame, partner) distances
 FRAMES_JUDGED = 40  # frames, spread over a fragment, on which its distances are measured
 CALIBRATION_FRAMES = 500  # frames, spread over a capture, that calibrate its pairs and judge handedness
-HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume is at least this
+HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume keeps at least HANDED / 2,
+HANDED_FRAMES = 0.05  # with one sign, in all but this share of every training trial's frames (a forearm's elbow and
+# wrist markers: 0.11-0.17 in every frame of three opencap subjects, a thin tetrahedron, but never turned)
 FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahedra keep their handedness
 SWAP_PASSES = 3  # passes of the handedness and order swaps, at most
 VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
@@ -194,7 +196,7 @@ def _volumes(points, tetrahedra):  # pragma: no cover - compiled
 
 def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tetrahedra of a marker and three of its partners, all mutually rigid, whose handedness is
-    clear (|volume| >= HANDED) and the same in every training trial that has them (two at least)."""
+    clear (`HANDED`, `HANDED_FRAMES`) and the same in every training trial that has them (two at least)."""
     found = set()
     for m, row in enumerate(partners):
         for b, c, d in combinations(row[row >= 0], 3):
@@ -203,11 +205,13 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
     tetrahedra = np.array(sorted(found), dtype=np.int64).reshape(-1, 4)
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # tetrahedra a trial lacks a marker of: all NaN
-        trial_volumes = np.array([np.nanmedian(volumes(points[:: max(1, len(points) // SAMPLE)], tetrahedra), axis=0)
-                                  for points in trials]).reshape(len(trials), len(tetrahedra))
+        sampled = [volumes(points[:: max(1, len(points) // SAMPLE)], tetrahedra) for points in trials]
+        trial_volumes = np.array([np.nanmedian(v, axis=0) for v in sampled]).reshape(len(trials), len(tetrahedra))
+        least = np.array([np.nanquantile(v * np.sign(median), HANDED_FRAMES, axis=0)
+                          for v, median in zip(sampled, trial_volumes)]).reshape(len(trials), len(tetrahedra))
     seen = ~np.isnan(trial_volumes)
     sign = np.sign(np.nan_to_num(trial_volumes))
-    clear = np.where(seen, np.abs(np.nan_to_num(trial_volumes)) >= HANDED, True).all(axis=0)
+    clear = np.where(seen, np.nan_to_num(least) >= HANDED / 2, True).all(axis=0)
     agreed = (np.abs(np.where(seen, sign, 0).sum(axis=0)) == seen.sum(axis=0)) & (seen.sum(axis=0) >= 2)
     keep = clear & agreed
     return tetrahedra[keep], np.where(seen, sign, 0).sum(axis=0)[keep].clip(-1, 1).astype(np.int64)
@@ -425,7 +429,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
                                                                                subject.handedness)
     orders = geometry.orders if subject is None else subject.orders
     for _ in range(SWAP_PASSES):  # an order's swap can leave a tetrahedron mirrored, and the other way round
-        if not (_unmirror(state, *handed, orders) | _unreverse(state, orders)):
+        if not (_unmirror(state, *handed, orders, costs) | _unreverse(state, orders)):
             break
     prior = _scaled_prior(state, geometry)
     _unscramble(state, geometry, costs, plausible, prior)
@@ -806,13 +810,15 @@ def _gaps(tracks, orders):  # pragma: no cover - compiled
     return out
 
 
-def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, orders: np.ndarray) -> bool:
+def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, orders: np.ndarray,
+              costs: np.ndarray) -> bool:
     """Swap two labels back in the blocks where they mirror a tetrahedron (`_mirrored`), unless
     the `orders` between the two hold there (any swap within a tetrahedron restores its handedness:
-    the orders tell the wrong pair); whether any were swapped."""
+    the orders tell the wrong pair, and of the others the swap the network's `costs` mind least
+    comes first); whether any were swapped."""
     swapped, frames = False, _spread(0, len(state.tracks))
     sampled = None  # the tracks at `frames` and their tetrahedra's volumes, until a swap changes them
-    for a, b in _handed_pairs(tetrahedra):
+    for a, b in _by_swap_cost(state, costs, _handed_pairs(tetrahedra)):
         if sampled is None:
             sampled = state.tracks[frames], volumes(state.tracks[frames], tetrahedra)
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
@@ -840,6 +846,17 @@ def _orders_hold(state: Labelled, orders: np.ndarray, a: int, b: int, block: np.
 def _spread(start: int, stop: int) -> np.ndarray:
     """CALIBRATION_FRAMES frames (or all) spread evenly over `start`-`stop` (stop exclusive)."""
     return np.unique(np.linspace(start, stop - 1, min(stop - start, CALIBRATION_FRAMES)).astype(int))
+
+
+def _by_swap_cost(state: Labelled, costs: np.ndarray, pairs: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """The label `pairs`, those whose exchange raises the network's `costs` of the fragments
+    holding them least first (each fragment weighted by its frames)."""
+    labelled = np.flatnonzero(state.labels >= 0)
+    length = (state.spans[labelled, 1] - state.spans[labelled, 0] + 1).astype(float)
+    own = costs[labelled, state.labels[labelled]]
+    rise = np.zeros((costs.shape[1],) * 2)  # [a, b]: the cost of a's fragments as b, less as a
+    np.add.at(rise, state.labels[labelled], (costs[labelled] - own[:, None]) * length[:, None])
+    return sorted(pairs, key=lambda pair: rise[pair[0], pair[1]] + rise[pair[1], pair[0]])
 
 
 def _handed_pairs(tetrahedra: np.ndarray) -> list[tuple[int, int]]:

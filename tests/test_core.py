@@ -279,6 +279,34 @@ def test_an_elbow_and_forearm_labelled_in_a_cycle_are_put_back(model, tracked):
     assert in_group.sum() >= 5 and np.array_equal(decided.labels[in_group], true_labels[in_group])
 
 
+def test_a_forearm_labelled_in_a_cycle_is_put_back_at_the_wrist(data):
+    """opencap subjectA's sit-to-stand with its right forearm, radial and ulnar styloid markers
+    labelled one along (as a model of subjects B and C gave them): the elbow and wrist markers
+    make a thin tetrahedron (normalised volume 0.11-0.17) that no movement turns, so it has a
+    handedness; its swap at the wrist, which the network minds least, puts it back, where one
+    at the elbow, the first pair in marker order, restored the handedness before."""
+    folder = data / "opencap-lab-activities"
+    trials = [read_trial(folder / "subjectB" / f"{name}.trc") for name in ("DJ1", "squats1", "walking1")]
+    trials.append(read_trial(folder / "subjectC" / "DJ2.trc"))
+    markers = [m for m in trials[0].labels if all(m in t.labels for t in trials) and "HJC" not in m]
+    model = Labeller(markers=markers, epochs=30, seed=1).fit(trials)
+    capture, truth = simulate_capture(read_trial(folder / "subjectA" / "STS1.trc"), model.markers_, seed=3)
+    estimates, _ = model.estimate(capture.points, 1)
+    fragments = tracking.track(capture.points, estimates, 35.0, 4.0)
+    true_labels = _true_labels(capture.points, truth, fragments.ids, fragments.spans)
+    group = [model.markers_.index(m) for m in ("R_forearm", "R_wrist_radius", "R_wrist_ulna")]
+    given = dict(zip(group, [group[2], group[0], group[1]]))  # each true marker's label
+    cycled = np.array([given.get(int(m), int(m)) for m in true_labels])
+    options = LabelOptions()
+    costs = tracking.fragment_costs(fragments, estimates, options.reach)
+    decided = geometry.decide(fragments, tracking.Labelling(cycled, np.ones(len(cycled))), costs,
+                              model.geometry_, options.reject_cost)
+    wrist = np.isin(true_labels, group[1:] + [model.markers_.index(m) for m in ("R_elbow_lat", "R_elbow_med")])
+    forearm = true_labels == group[0]  # A's sits 30 mm from where B's and C's do: its label may be left out
+    assert wrist.sum() >= 4 and np.array_equal(decided.labels[wrist], true_labels[wrist])
+    assert np.isin(decided.labels[forearm], (group[0], -1)).all()
+
+
 def test_a_subject_with_larger_feet_keeps_its_toe_labels(data):
     """opencap subjectB's feet are a sixth longer than the training subjects' (toe to heel 255 mm
     against 202-221): scaled by the whole subject, the prior took the toe's label to the fifth
