@@ -406,7 +406,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     """The labelling re-decided against the subject's rigid geometry.
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
-    the set lacks, such as a medial marker left on, gives back the label it took); two labels
+    the set lacks, such as a medial marker left on, gives back the label it took), or to none
+    where the network finds their holder clearly nearer; two labels
     that mirror a tetrahedron of known handedness, or that reverse the training `orders` of
     their distances to third markers, are swapped back; the labels of two or three
     mutual partners are exchanged among their fragments where that is clearly better; a label
@@ -424,7 +425,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
     plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
-    _follow_prior(state, geometry, plausible)
+    _follow_prior(state, geometry, costs, plausible)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     orders = geometry.orders if subject is None else subject.orders
@@ -466,14 +467,18 @@ def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, thre
     return label_confidence(possible, m, threshold)
 
 
-def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> None:
+def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausible: list[np.ndarray]) -> None:
     """Move labels where the training subjects' distances, scaled to this subject, fit another
     fragment far better; the best move first,
     since one that fits well may free the label another needs. A labelled fragment moves only
-    when its own label fits it poorly."""
+    when its own label fits it poorly. A label whose holder the network (`costs`) finds clearly
+    nearer (by more than TIE) is taken from it but given to neither: the distances are other
+    subjects' (running subject02's upper-arm plate, 60-100 mm higher on the arm, fits them one
+    marker along)."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
+    disputed: set[tuple[int, int]] = set()
     labels_of = [set(row.tolist()) for row in plausible]
     needs = [{m} for m in range(len(geometry.partners))]  # the labels whose misfits depend on each
     for m, row in enumerate(geometry.partners):
@@ -486,6 +491,8 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         if g not in offers:
             offers[g] = []
             for m in plausible[g].tolist():
+                if (g, m) in disputed:
+                    continue
                 fit, n = state.misfit(g, m, prior)
                 if n < 2 or fit >= GOOD:
                     continue
@@ -517,7 +524,11 @@ def _follow_prior(state: Labelled, geometry: Geometry, plausible: list[np.ndarra
         changed = needs[m] | (needs[labels[g]] if labels[g] >= 0 else set())
         if f >= 0:
             state.move(f, -1)
-        state.move(g, m)
+        if f >= 0 and costs[g, m] > max(costs[f, m] + TIE, 2 * costs[f, m]):  # network and prior disagree: better missing than wrong
+            disputed.add((g, m))
+            changed = needs[m]
+        else:
+            state.move(g, m)
         # a move changes the misfits of the labels that depend on the two, over the two's frames only
         lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
         hi = max(span[g, 1], span[f, 1]) if f >= 0 else span[g, 1]

@@ -477,6 +477,33 @@ def _true_labels(points: np.ndarray, truth: np.ndarray, fragment: np.ndarray, sp
     ])
 
 
+def test_the_prior_takes_no_label_from_a_point_the_network_finds_clearly_nearer(data):
+    """Running subject02's left upper-arm plate sits 60-100 mm higher on the arm than on the
+    other subjects: their distances fit LUA2 to the point of LUA3 and LUA1 to that of LUA2
+    better than to their own. Where the network finds each label clearly nearer to its own
+    point (by more than TIE), the prior's move leaves the label with neither: the plate's
+    labels are right or missing, never one along, and every other marker keeps its own."""
+    from autolabel.evaluation import read_dataset
+    from autolabel.tracking import Fragments, Labelling
+
+    groups = read_dataset(data / "hamner2013-running", ["Run_*.trc"])
+    test = next(t for t in groups["subject02"] if t.name.endswith("Run_2.trc"))
+    others = [t for s, group in groups.items() if s != "subject02" for t in group]
+    markers = [m for m in test.labels if m != "RTH2" and all(m in t.labels for t in others + [test])]
+    points = np.ascontiguousarray(test.marker_points(markers))
+    ids = np.broadcast_to(np.arange(len(markers)), points.shape[:2]).copy()  # a fragment per marker
+    n = len(markers)
+    costs = np.ones((n, n))
+    costs[np.arange(n), np.arange(n)] = 0.05
+    lua = [markers.index(m) for m in ("LUA1", "LUA2", "LUA3")]
+    costs[lua[1:], lua[:-1]] = 0.05 + 3 * geometry.TIE  # plausible, but clearly farther than its own point
+    decided = geometry.decide(Fragments(points, ids, tracking.spans(ids)), Labelling(np.arange(n), np.ones(n)),
+                              costs, geometry.learn([t.positions(markers) for t in others]), 0.8)
+    assert (decided.labels[lua] == lua).any()
+    assert np.all((decided.labels == np.arange(n)) | (decided.labels == -1))
+    assert (np.delete(decided.labels, lua) == np.delete(np.arange(n), lua)).all()
+
+
 @pytest.mark.parametrize("data_set, patterns, left_out, trial, extra, label", [
     # walking's medial malleolus took the lateral one's label
     ("schreiber2019-walking", ["*_C*.c3d"], ["L_FME", "R_FME", "L_TAM", "R_TAM"], "2014007_C5_04.c3d", "R_TAM",
