@@ -469,12 +469,12 @@ def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, thre
 
 def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausible: list[np.ndarray]) -> None:
     """Move labels where the training subjects' distances, scaled to this subject, fit another
-    fragment far better; the best move first,
-    since one that fits well may free the label another needs. A labelled fragment moves only
-    when its own label fits it poorly. A label whose holder the network (`costs`) finds clearly
-    nearer (by more than TIE) is taken from it but given to neither: the distances are other
-    subjects' (running subject02's upper-arm plate, 60-100 mm higher on the arm, fits them one
-    marker along)."""
+    fragment far better; the best move first, since one that fits well may free the label
+    another needs. A labelled fragment moves only when its own label fits it poorly. A label
+    whose holder the network (`costs`) finds clearly nearer (its cost lower by TIE, and by half)
+    is taken from it but given to neither: network and prior disagree, and the distances are
+    other subjects' (running subject02's upper-arm plate, 60-100 mm higher on the arm, fits them
+    one marker along)."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
@@ -524,7 +524,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausi
         changed = needs[m] | (needs[labels[g]] if labels[g] >= 0 else set())
         if f >= 0:
             state.move(f, -1)
-        if f >= 0 and costs[g, m] > max(costs[f, m] + TIE, 2 * costs[f, m]):  # network and prior disagree: better missing than wrong
+        if f >= 0 and costs[g, m] > max(costs[f, m] + TIE, 2 * costs[f, m]):  # better missing than wrong
             disputed.add((g, m))
             changed = needs[m]
         else:
