@@ -187,6 +187,7 @@ def _label(args: argparse.Namespace) -> int:
     import gc
 
     gc.disable()  # one capture, then the process ends: its cyclic garbage can wait (0.08 s of a 30,000-frame one)
+    _keep_freed_memory()
     from autolabel.io import read_trial, write_trial
     from autolabel.model import Labeller
     from autolabel.params import LabelOptions
@@ -206,6 +207,24 @@ def _label(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}: {len(report['markers'])} markers, {share:.1%} of samples labelled, "
           f"{len(report['doubtful_frames'])} doubtful frame ranges")
     return 0
+
+
+# glibc's mallopt parameters (malloc.h); 32 MiB is its largest mmap threshold on 64-bit systems
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX = -1, -3, 32 << 20
+
+
+def _keep_freed_memory() -> None:
+    """Let glibc's malloc keep the memory that labelling frees, for the next array, rather than
+    hand it back to the system and fault in fresh pages (a third of the page faults and 0.1 s of
+    system time of a 30,000-frame capture). Elsewhere than glibc, nothing."""
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, TypeError, AttributeError):
+        return
+    mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX)  # arrays up to it come from the heap ...
+    mallopt(M_TRIM_THRESHOLD, 2**31 - 1)  # ... which is not trimmed (the largest value mallopt takes)
 
 
 @contextlib.contextmanager
