@@ -16,6 +16,9 @@ COPY console console
 COPY migrations migrations
 # Editable, so that the migrations are read from /app/migrations (their versions are no package).
 RUN pip install -c constraints.txt -e .
+# Bytecode now: PYTHONDONTWRITEBYTECODE and the read-only /app would have every process compile
+# the sources again (0.05 s of every `autolabel label`).
+RUN python -m compileall -q autolabel service worker console
 
 RUN useradd --create-home --uid 10001 autolabel && mkdir /app/data && chown autolabel /app/data
 USER autolabel

@@ -6,6 +6,7 @@ Run with `make bench` (all benchmarks) or `python -m bench.labelling`; `--accura
 from __future__ import annotations
 
 import argparse
+import compileall
 import dataclasses
 import os
 import resource
@@ -184,6 +185,7 @@ def throughput(model: Labeller) -> dict:
     `autolabel keys list`."""
     capture, data = long_capture()
     torch.set_num_threads(1)
+    _compile_sources()
     with tempfile.TemporaryDirectory() as folder:
         path, model_path = Path(folder) / "long.c3d", Path(folder) / "model.npz"
         path.write_bytes(data)
@@ -206,6 +208,14 @@ def throughput(model: Labeller) -> dict:
 
 
 SWEEP = (3_000, 10_000, 30_000)  # capture lengths (frames) of the in-process sweep; lab trials have 1-3k
+
+
+def _compile_sources() -> None:
+    """Bytecode for the project's packages, as the image has it (Dockerfile) and pip writes for an
+    installed package: where PYTHONDONTWRITEBYTECODE is set (the image, and this project's machines)
+    no process writes it, and each would compile the sources anew (0.05 s of `autolabel label`)."""
+    for package in ("autolabel", "service", "worker", "console"):
+        compileall.compile_dir(Path(__file__).resolve().parents[1] / package, quiet=1)
 
 
 def _parse(path: Path) -> None:
