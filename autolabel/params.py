@@ -5,6 +5,7 @@ from these declarations; `check` validates a value against them (as scikit-learn
 from __future__ import annotations
 
 import dataclasses
+import functools
 import numbers
 import operator
 import types
@@ -82,8 +83,7 @@ class LabelOptions:
 def check(spec: type, name: str, value: Any) -> Any:
     """`value` checked against the declaration of `name` in `spec` and normalised (a tuple as a
     tuple, a float as float); ParameterError names the parameter and the problem."""
-    meta = {f.name: f.metadata for f in dataclasses.fields(spec)}[name]
-    kind = typing.get_type_hints(spec)[name]
+    meta, kind = _declarations(spec)[name]
     if isinstance(kind, types.UnionType):  # X | None
         if value is None:
             return None
@@ -99,6 +99,14 @@ def check(spec: type, name: str, value: Any) -> Any:
             raise ParameterError(f"{name}: expected {count} integers, got {value!r}")
         return tuple(_number(name, int, item, meta["bounds"]) for item in value)
     return _number(name, kind, value, meta["bounds"])
+
+
+@functools.cache
+def _declarations(spec: type) -> dict[str, tuple[Any, Any]]:
+    """Every parameter's metadata and type in `spec`, read once: typing.get_type_hints costs
+    0.1 ms a call, and every labelling checks its options."""
+    hints = typing.get_type_hints(spec)
+    return {f.name: (f.metadata, hints[f.name]) for f in dataclasses.fields(spec)}
 
 
 BOUNDS = {"ge": (operator.ge, ">="), "gt": (operator.gt, ">"), "le": (operator.le, "<="), "lt": (operator.lt, "<")}

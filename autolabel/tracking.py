@@ -525,8 +525,9 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
     tracks = _by_marker(fragments.trajectories(labelling, estimates.shape[1]))
     expected = _by_marker(np.ascontiguousarray(estimates, dtype=np.float64))
     sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
-    spread = medians(frame_distances(sample), skip_nan=False)
-    for a, b in zip(*np.nonzero(np.triu(spread < near, k=1))):
+    first, second = np.triu_indices(estimates.shape[1], k=1)  # every two markers once
+    close = medians(frame_distances(sample)[:, first, second], skip_nan=False) < near
+    for a, b in zip(first[close], second[close]):
         blocks = overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
         if not blocks:
             continue
