@@ -207,8 +207,11 @@ class Labeller(TrainingParams):
         return running
 
     # ---------------------------------------------------------------------------- estimation
-    def _predict(self, centred: np.ndarray, turn: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """Estimated marker positions `[F, M, 3]` for centred points `[F, N, 3]` (world axes, mm).
+    def _predict(self, centred: np.ndarray, turn: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 centre: np.ndarray | None = None) -> np.ndarray:
+        """Estimated marker positions `[F, M, 3]` for centred points `[F, N, 3]` (world axes, mm),
+        relative to the centre: `centre` `[F, 3]`, where given, is what centres the points (taken
+        off chunk by chunk: no capture-sized copy).
 
         `turn` takes world axes to the body frame (body = world @ turn), whose box is `lo`-`hi`.
         """
@@ -218,7 +221,10 @@ class Labeller(TrainingParams):
         s = self.scaling_
         out = np.empty((len(centred), len(self.markers_), 3))
         for start in range(0, len(centred), PREDICT_CHUNK):
-            chunk = centred[start : start + PREDICT_CHUNK].astype(np.float32)
+            chunk = centred[start : start + PREDICT_CHUNK]
+            if centre is not None:
+                chunk = chunk - centre[start : start + PREDICT_CHUNK, None]
+            chunk = chunk.astype(np.float32)
             units = (chunk @ forward - origin) * to_units
             readings = _scale(sensor_readings(units, self.grid), s["in_lo"], s["in_hi"])
             body = _unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3)
@@ -238,9 +244,12 @@ class Labeller(TrainingParams):
         walking's, and a walking model labelled one marker along down both legs.
         """
         centre = centroids(points)
-        centred = points - centre[:, None]
         frames = np.flatnonzero(~np.isnan(centre[:, 0]))
-        spread = lambda n: centred[frames[np.linspace(0, len(frames) - 1, min(len(frames), n)).astype(int)]]  # noqa: E731
+
+        def spread(n: int) -> np.ndarray:  # n frames spread over the capture, centred
+            chosen = frames[np.linspace(0, len(frames) - 1, min(len(frames), n)).astype(int)]
+            return points[chosen] - centre[chosen, None]
+
         search, sample = spread(SEARCH_FRAMES), spread(HEADING_FRAMES)
 
         candidates = np.radians(np.arange(0, 360, HEADING_STEP))
@@ -250,7 +259,7 @@ class Labeller(TrainingParams):
             heading += self._heading_correction(sample, rotation(vertical, heading))
         turn = rotation(vertical, heading)
         size = geometry.relative_size(self.geometry_, self._paired(sample, turn))
-        est = self._predict(centred, turn, *(self.box_ * size))
+        est = self._predict(points, turn, *(self.box_ * size), centre=centre)
         est += centre[:, None]  # in place: one capture-sized array fewer
         return est, float(heading)
 
@@ -299,6 +308,7 @@ class Labeller(TrainingParams):
         vertical = self._vertical(trial, body)
         step(0.0, "estimating marker positions")
         estimates, heading = self.estimate(body, vertical)
+        del body  # capture-sized, as the estimates are: each freed when the stages that read it are done
         step(0.2, "tracking")
         gate = options.max_acceleration * 1000.0 / trial.rate**2 + 2 * self.noise + 1.0
         fragments = tracking.track(points, estimates, gate, 2 * self.noise)
@@ -309,6 +319,7 @@ class Labeller(TrainingParams):
         labelling = tracking.repair_swaps(fragments, labelling, estimates)
         fragments, labelling, network_costs = tracking.hand_over(fragments, labelling, network_costs, estimates,
                                                                  options.reach, options.reject_cost)
+        del estimates
         step(0.6, "checking fragments")
         ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers), tracking.frame_distances)
         seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))
