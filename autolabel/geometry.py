@@ -856,12 +856,8 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
     spread over the capture), whose tetrahedra have the volumes `volume`."""
     both = (tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)
     either = np.flatnonzero((tetrahedra == a).any(axis=1) | (tetrahedra == b).any(axis=1))
-    exchanged = tracks.copy()
-    exchanged[:, [a, b]] = tracks[:, [b, a]]
-    signs = handedness[either]
-    v, w = volume[:, either], volumes(exchanged, tetrahedra[either])
-    judged, judged_swapped = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.abs(np.nan_to_num(w)) >= HANDED / 2
-    agree, agree_swapped = np.sign(v) == signs, np.sign(w) == signs
+    signs, v = handedness[either], volume[:, either]
+    judged, agree = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.sign(v) == signs
     mirrored = judged & both[either]
     starts, ends = block_spans(state.spans, blocks)
     first, last = np.searchsorted(frames, starts, side="left"), np.searchsorted(frames, ends, side="right")
@@ -870,11 +866,20 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
         running = np.concatenate([[0], np.cumsum(flags.sum(axis=1))])
         return running[last] - running[first]
 
-    votes, seen_swapped = count(mirrored), count(judged_swapped)
+    votes = count(mirrored)
     with np.errstate(invalid="ignore", divide="ignore"):  # blocks without votes are not judged
-        as_labelled, now = count(agree & mirrored) / votes, count(agree & judged) / count(judged)
+        mirrored_now = (votes >= VOTES) & (count(agree & mirrored) / votes <= FLIPPED)
+    if not mirrored_now.any():  # most pairs: then the two exchanged need not be measured
+        return []
+    exchanged = tracks.copy()
+    exchanged[:, [a, b]] = tracks[:, [b, a]]
+    w = volumes(exchanged, tetrahedra[either])
+    judged_swapped, agree_swapped = np.abs(np.nan_to_num(w)) >= HANDED / 2, np.sign(w) == signs
+    seen_swapped = count(judged_swapped)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        now = count(agree & judged) / count(judged)
         swapped = np.where(seen_swapped > 0, count(agree_swapped & judged_swapped) / seen_swapped, 0.0)
-    chosen = (votes >= VOTES) & (as_labelled <= FLIPPED) & (swapped >= 1 - FLIPPED / 2) & (swapped > now)
+    chosen = mirrored_now & (swapped >= 1 - FLIPPED / 2) & (swapped > now)
     return [block for block, swap in zip(blocks, chosen) if swap]
 
 
