@@ -481,7 +481,7 @@ def test_the_prior_takes_no_label_from_a_point_the_network_finds_clearly_nearer(
     """Running subject02's left upper-arm plate sits 60-100 mm higher on the arm than on the
     other subjects: their distances fit LUA2 to the point of LUA3 and LUA1 to that of LUA2
     better than to their own. Where the network finds each label clearly nearer to its own
-    point (by more than TIE), the prior's move leaves the label with neither: the plate's
+    point (by TIE and by half), the prior's move leaves the label with neither: the plate's
     labels are right or missing, never one along, and every other marker keeps its own."""
     from autolabel.evaluation import read_dataset
     from autolabel.tracking import Fragments, Labelling
