@@ -25,9 +25,12 @@ CLIP = 9.0  # a check's cost is its squared z-score, clipped at 3 sd so that one
 MIN_CHECKS = 3  # a fragment is judged on at least this many (frame, partner) distances
 FRAMES_JUDGED = 40  # frames, spread over a fragment, on which its distances are measured
 CALIBRATION_FRAMES = 500  # frames, spread over a capture, that calibrate its pairs and judge handedness
-HANDED = 0.15  # a tetrahedron of rigid markers has a handedness when its normalised volume keeps at least HANDED / 2,
-HANDED_FRAMES = 0.05  # with one sign, in all but this share of every training trial's frames (a forearm's elbow and
-# wrist markers: 0.11-0.17 in every frame of three opencap subjects, a thin tetrahedron, but never turned)
+# A tetrahedron of rigid markers has a handedness when its normalised volume keeps at least HANDED,
+# with one sign, in all but HANDED_FRAMES of every training trial's frames (a forearm's elbow and
+# wrist markers: 0.11-0.17 in every frame of three opencap subjects, a thin tetrahedron, but never
+# turned); a frame judges a tetrahedron's handedness where its volume is at least HANDED.
+HANDED = 0.075
+HANDED_FRAMES = 0.05
 FLIPPED = 0.2  # two labels are swapped when at most this share of their tetrahedra keep their handedness
 SWAP_PASSES = 3  # passes of the handedness and order swaps, at most
 VOTES = 20  # ... judged on at least this many (frame, tetrahedron) volumes
@@ -211,7 +214,7 @@ def _handed(trials: list[np.ndarray], partners: np.ndarray, rigid: np.ndarray) -
                           for v, median in zip(sampled, trial_volumes)]).reshape(len(trials), len(tetrahedra))
     seen = ~np.isnan(trial_volumes)
     sign = np.sign(np.nan_to_num(trial_volumes))
-    clear = np.where(seen, np.nan_to_num(least) >= HANDED / 2, True).all(axis=0)
+    clear = np.where(seen, np.nan_to_num(least) >= HANDED, True).all(axis=0)
     agreed = (np.abs(np.where(seen, sign, 0).sum(axis=0)) == seen.sum(axis=0)) & (seen.sum(axis=0) >= 2)
     keep = clear & agreed
     return tetrahedra[keep], np.where(seen, sign, 0).sum(axis=0)[keep].clip(-1, 1).astype(np.int64)
@@ -885,7 +888,7 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
     both = (tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)
     either = np.flatnonzero((tetrahedra == a).any(axis=1) | (tetrahedra == b).any(axis=1))
     signs, v = handedness[either], volume[:, either]
-    judged, agree = np.abs(np.nan_to_num(v)) >= HANDED / 2, np.sign(v) == signs
+    judged, agree = np.abs(np.nan_to_num(v)) >= HANDED, np.sign(v) == signs
     mirrored = judged & both[either]
     starts, ends = block_spans(state.spans, blocks)
     first, last = np.searchsorted(frames, starts, side="left"), np.searchsorted(frames, ends, side="right")
@@ -902,7 +905,7 @@ def _mirrored(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a
     exchanged = tracks.copy()
     exchanged[:, [a, b]] = tracks[:, [b, a]]
     w = volumes(exchanged, tetrahedra[either])
-    judged_swapped, agree_swapped = np.abs(np.nan_to_num(w)) >= HANDED / 2, np.sign(w) == signs
+    judged_swapped, agree_swapped = np.abs(np.nan_to_num(w)) >= HANDED, np.sign(w) == signs
     seen_swapped = count(judged_swapped)
     with np.errstate(invalid="ignore", divide="ignore"):
         now = count(agree & judged) / count(judged)
