@@ -15,7 +15,7 @@ from itertools import combinations, permutations
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, medians, overlapping_blocks
+from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, medians, overlapping_blocks, spans
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
@@ -416,7 +416,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     mutual partners are exchanged among their fragments where that is clearly better; a label
     that misfits, beside a persistent unlabelled point that fits it about as well or better, is
     left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose
-    label breaks them takes the one free label that fits, or none. Only labels the network
+    label breaks them takes the one free label that fits, or none (at the end, a fragment
+    shorter than MOVE_FRAMES breaks them where it does not fit them). Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
     confidence; elsewhere, the network's margin over the labels it could take instead (`_margin`).
@@ -441,14 +442,78 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     reference = _follow_calibration(state, geometry, plausible)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
+    # A fragment shorter than MOVE_FRAMES is mostly a ghost by a hidden marker: it breaks the
+    # geometry over GOOD. On the LOSO harsh captures the short labelled fragments over GOOD were
+    # 4 ghosts of 4 (13 samples) on running, and 18 of 24 (50 of 60 samples) on opencap.
+    length = state.spans[:, 1] - state.spans[:, 0] + 1
+    breaks = (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
     for f in np.flatnonzero(state.labels >= 0):
-        if judged[f] and own[f] > BAD:  # it breaks the calibrated geometry still: better missing than wrong
+        if breaks[f]:  # it breaks the calibrated geometry still: better missing than wrong
             state.move(int(f), -1)
         elif judged[f] >= 2:  # where the geometry can judge, its fit is the confidence
             confidence[f] = float(np.clip(1 - own[f] / BAD, 0, 1))
     for f in np.flatnonzero((state.labels >= 0) & (judged < 2)):  # one distance cannot tell which end is wrong
         confidence[f] = _margin(state, int(f), costs[f], reference, reject)
     return Labelling(state.labels, confidence)
+
+
+# The tracking carries a marker's fragment on with a ghost beside it for a few frames when the
+# marker is occluded, and starts the marker anew when it is seen again (running subject03's RLEL:
+# 4 frames of a ghost at the start of its next fragment, 98 frames, left that one unlabelled).
+TAKE_OVER = 5  # frames
+
+
+def take_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geometry: Geometry,
+              reject: float) -> tuple[Fragments, Labelling]:
+    """Give an unlabelled fragment the one plausible label that fits the calibrated distances
+    (misfit at most GOOD, any other over BAD) where the label's holders reach into it by at most
+    TAKE_OVER frames at its ends and do not fit the distances there (over GOOD): those frames are cut
+    from the holders as fragments of their own, unlabelled. Longest fragments first."""
+    state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
+    reference = calibrate(geometry, state.tracks)
+    length = state.spans[:, 1] - state.spans[:, 0] + 1
+    ids, confidence, cuts = fragments.ids.copy(), labelling.confidence.copy(), len(length)
+    unlabelled = np.flatnonzero((state.labels < 0) & (length >= MOVE_FRAMES))
+    for g in unlabelled[np.argsort(-length[unlabelled], kind="stable")].tolist():
+        nearest = np.argsort(costs[g], kind="stable")[:CANDIDATES]
+        fits = sorted((*state.misfit(g, int(m), reference), int(m)) for m in nearest[costs[g, nearest] <= reject])
+        fits = [(cost, m) for cost, n, m in fits if n >= 2]
+        if not fits or fits[0][0] > GOOD or len(fits) > 1 and fits[1][0] <= BAD:
+            continue
+        fit, m = fits[0]
+        pieces = _reaching(state, g, m, reference)
+        if not pieces:
+            continue
+        state.move(g, m)  # the holders' frames inside g are g's now: their points are cut off below
+        confidence[g] = float(np.clip(1 - fit / BAD, 0, 1))
+        for frames, slots in pieces:
+            ids[frames, slots] = cuts
+            cuts += 1
+    if cuts == len(length):
+        return fragments, labelling
+    labels = np.concatenate([state.labels, np.full(cuts - len(length), -1)])
+    return (Fragments(fragments.points, ids, spans(ids)),
+            Labelling(labels, np.concatenate([confidence, np.zeros(cuts - len(length))])))
+
+
+def _reaching(state: Labelled, g: int, m: int, reference: Reference) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The frames and slots of the holders of label m inside fragment g, one piece per holder,
+    where every holder reaches in by at most TAKE_OVER frames at an end of both and misfits the
+    `reference` distances there (over GOOD); else none."""
+    (g0, g1), pieces = state.spans[g], []
+    holders = np.unique(state.holder[state.where(g)[0], m])
+    for h in holders[holders >= 0].tolist():
+        frames, slots = state.where(h)
+        inside = (frames >= g0) & (frames <= g1)
+        lo, hi = frames[inside].min(), frames[inside].max()
+        at_ends = hi < g0 + TAKE_OVER and hi == state.spans[h, 1] or lo > g1 - TAKE_OVER and lo == state.spans[h, 0]
+        if not at_ends or inside.all():
+            return []
+        cost, n = state.misfit(h, m, reference, (g,), (lo, hi + 1))
+        if not n or cost <= GOOD:
+            return []
+        pieces.append((frames[inside], slots[inside]))
+    return pieces
 
 
 def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, threshold: float) -> float:

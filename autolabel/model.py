@@ -330,6 +330,7 @@ class Labeller(TrainingParams):
         # The network proposes; the subject's rigid geometry disposes.
         subject = None if static is None else geometry.calibration(self.geometry_, static.positions(self.markers_))
         decided = geometry.decide(fragments, labelling, network_costs, self.geometry_, options.reject_cost, subject)
+        fragments, decided = geometry.take_over(fragments, decided, network_costs, self.geometry_, options.reject_cost)
         labelling = decided.floored(options.min_confidence)
         step(0.8, "filling gaps")
         measured = fragments.trajectories(labelling, n_markers)

@@ -504,6 +504,74 @@ def test_the_prior_takes_no_label_from_a_point_the_network_finds_clearly_nearer(
     assert (np.delete(decided.labels, lua) == np.delete(np.arange(n), lua)).all()
 
 
+@pytest.fixture(scope="module")
+def subject03(data):
+    """Running subject03's Run_2 as its 40 shared markers `[F, M, 3]`, their names, and the
+    geometry the other four subjects' runs teach."""
+    from autolabel.evaluation import read_dataset
+
+    groups = read_dataset(data / "hamner2013-running", ["Run_*.trc"])
+    test = next(t for t in groups["subject03"] if t.name.endswith("Run_2.trc"))
+    others = [t for s, group in groups.items() if s != "subject03" for t in group]
+    markers = [m for m in test.labels if m != "RTH2" and all(m in t.labels for t in others + [test])]
+    return (np.ascontiguousarray(test.marker_points(markers)), markers,
+            geometry.learn([t.positions(markers) for t in others]))
+
+
+def _with_ghost(points: np.ndarray, m: int, frames: slice, offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """The points with one slot more, holding a ghost `offset` mm from marker m in `frames`, and
+    the slots' ids: a fragment per marker, the ghost's slot none."""
+    direction = np.array([1.0, 0.3, -0.5]) / np.linalg.norm([1.0, 0.3, -0.5])
+    n = points.shape[1]
+    points = np.concatenate([points, np.full((len(points), 1, 3), np.nan)], axis=1)
+    points[frames, n] = points[frames, m] + offset * direction
+    ids = np.concatenate([np.broadcast_to(np.arange(n), (len(points), n)), np.full((len(points), 1), -1)], axis=1)
+    return points, ids
+
+
+def test_a_short_fragment_that_misfits_the_calibrated_distances_loses_its_label(subject03):
+    """A ghost 20 mm from LUA2 while LUA2 is hidden for 5 frames, labelled LUA2 by the network:
+    it misfits the subject's calibrated distances (between GOOD and BAD), which a marker seen
+    for a few frames seldom does; a fragment shorter than MOVE_FRAMES is left out over GOOD."""
+    points, markers, learned = subject03
+    n, m = len(markers), markers.index("LUA2")
+    points, ids = _with_ghost(points, m, slice(300, 305), 20.0)
+    points[300:305, m], ids[300:305, m], ids[300:305, n] = np.nan, -1, n
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    labels = np.append(np.arange(n), m)
+    state = geometry.Labelled(fragments, labels, n)
+    misfit, judged = state.misfit(n, m, geometry.calibrate(learned, state.tracks))
+    assert judged and geometry.GOOD < misfit < geometry.BAD  # the premise: the old rule (BAD) kept it
+    costs = np.ones((n + 1, n))
+    costs[np.arange(n), np.arange(n)] = costs[n, m] = 0.05
+    decided = geometry.decide(fragments, tracking.Labelling(labels, np.ones(n + 1)), costs, learned, 0.8)
+    assert decided.labels[n] == -1 and (decided.labels[:n] == np.arange(n)).all()
+
+
+@pytest.mark.parametrize("overlap, taken", [(4, True), (geometry.TAKE_OVER + 3, False)])
+def test_a_marker_seen_again_beside_the_ghost_its_old_fragment_took_on_takes_its_label(subject03, overlap, taken):
+    """RLEL's fragment runs on `overlap` frames past the marker's new one with a ghost 40 mm off
+    (as the tracking takes one on at an occlusion): the new one takes the label, and the ghost's
+    frames are cut from the old one, unlabelled. Running subject03's RLEL was unlabelled for 98
+    frames behind 4 frames of a ghost."""
+    points, markers, learned = subject03
+    n, m = len(markers), markers.index("RLEL")
+    start = 200
+    points, ids = _with_ghost(points, m, slice(start, start + overlap), 40.0)
+    ids[start:, m], ids[start : start + overlap, n] = n, m  # the new fragment n; the old one, m, goes on as the ghost
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    costs = np.ones((n + 1, n))
+    costs[np.arange(n), np.arange(n)] = costs[n, m] = 0.05
+    labelling = tracking.Labelling(np.append(np.arange(n), -1), np.ones(n + 1))
+    cut, labelled = geometry.take_over(fragments, labelling, costs, learned, 0.8)
+    trajectory = cut.trajectories(labelled, n)[:, m]
+    if taken:
+        assert labelled.labels[: n + 1].tolist() == list(range(n)) + [m] and (labelled.labels[n + 1 :] == -1).all()
+        assert np.array_equal(trajectory, points[:, m], equal_nan=True)
+    else:
+        assert cut is fragments and labelled is labelling
+
+
 @pytest.mark.parametrize("data_set, patterns, left_out, trial, extra, label", [
     # walking's medial malleolus took the lateral one's label
     ("schreiber2019-walking", ["*_C*.c3d"], ["L_FME", "R_FME", "L_TAM", "R_TAM"], "2014007_C5_04.c3d", "R_TAM",
