@@ -747,19 +747,24 @@ def _contest(state: Labelled, costs: np.ndarray, plausible: list[np.ndarray], pr
     plausible for a label and that lives beside the label's holder for at least PERSISTENT of
     the holder's frames (a marker the set lacks, left on all trial beside one it resembles).
     Over their common frames, where the holder does not fit the `prior` distances and the rival
-    breaks them no more than BAD and is not CLEAR times worse, the label is left out: wrong is
-    worse than missing. The rival takes no label here: the prior's distances are those of other
+    breaks them no more than BAD and is not CLEAR times worse, or where the rival fits them at
+    least as well as the holder and the network (`costs`) finds it about as near (within TIE: a
+    medial malleolus beside the lateral one), the label is left out: wrong is worse than
+    missing. A holder that loses its label contests in turn (walking 2014004's right foot,
+    labelled one along: the lateral malleolus, freed of the fifth metatarsal head's label, then
+    contests its own with the medial one). The rival takes no label here: the prior's distances are those of other
     subjects (on running subject02, whose upper-arm plate sits turned, its LUA2 fits LUA1
     better than LUA1 does). A calibration from this capture's own labels cannot judge: it
     learned the distances of whichever point held the label. Judged on two partners or more:
     one distance cannot tell two points of a segment apart (a toe from a fifth metatarsal head,
     by the heel): there, where the rival fits the one distance (or cannot be judged, and the
-    holder does not fit it) and the network (`costs`) finds the rival about as near (within
-    TIE), the label is left out too."""
+    holder does not fit it) and the network finds the rival about as near, the label is left
+    out too."""
     labels, span = state.labels, state.spans
     length = span[:, 1] - span[:, 0] + 1
     rivals = np.flatnonzero((labels < 0) & (length >= MOVE_FRAMES))
-    for g in rivals[np.argsort(-length[rivals], kind="stable")].tolist():
+    queue = rivals[np.argsort(-length[rivals], kind="stable")].tolist()
+    for g in queue:  # grows as it goes: a holder that loses its label is a rival in turn
         for m in plausible[g].tolist():
             holders = np.unique(state.holder[state.where(g)[0], m])
             for f in holders[holders >= 0].tolist():
@@ -770,10 +775,14 @@ def _contest(state: Labelled, costs: np.ndarray, plausible: list[np.ndarray], pr
                 rival, n_rival = state.misfit(g, m, prior, (f,), common)
                 if min(n_held, n_rival) < 2:  # the rival fits the one distance, or only the holder is judged, badly
                     alike = rival <= GOOD if n_rival else not (n_held and held <= GOOD)
-                    if alike and costs[g, m] <= costs[f, m] + TIE:
-                        state.move(f, -1)
-                elif held > GOOD and rival <= BAD and rival < CLEAR * held:
+                    loses = alike and costs[g, m] <= costs[f, m] + TIE
+                else:  # the holder misfits and the rival clearly less, or the rival fits as well and the network ties
+                    loses = (held > GOOD and rival <= BAD and rival < CLEAR * held
+                             or rival <= min(held, GOOD) and costs[g, m] <= costs[f, m] + TIE)
+                if loses:
                     state.move(f, -1)
+                    if length[f] >= MOVE_FRAMES:
+                        queue.append(f)
 
 
 TIE = 0.05  # network costs this close (15 mm of the reach, on average) cannot tell two points apart

@@ -572,6 +572,35 @@ def test_a_marker_seen_again_beside_the_ghost_its_old_fragment_took_on_takes_its
         assert cut is fragments and labelled is labelling
 
 
+def test_a_medial_marker_that_fits_a_label_no_better_than_its_marker_loses_it(data):
+    """Walking 2014004's C5_01 as the network labelled its right foot one along: the medial
+    malleolus (R_TAM, outside the set) as R_FAL, R_FAL's point as R_FM5, R_FM5's none. The two
+    malleoli keep the other subjects' distances about as well, and the network finds them as
+    near: the label, in doubt, is given to neither (the medial point held it all trial before)."""
+    from autolabel.evaluation import read_dataset
+    from autolabel.tracking import Fragments, Labelling
+
+    left_out = ["L_FME", "R_FME", "L_TAM", "R_TAM"]
+    groups = read_dataset(data / "schreiber2019-walking", ["*_C*.c3d"])
+    test = next(t for t in groups["2014004"] if t.name.endswith("2014004_C5_01.c3d"))
+    others = [t for s, group in groups.items() if s != "2014004" for t in group]
+    markers = [m for m in test.labels if m not in left_out and all(m in t.labels for t in others + [test])]
+    points = np.ascontiguousarray(test.marker_points(markers + ["R_TAM"]))
+    n = len(markers)
+    ids = np.broadcast_to(np.arange(n + 1), points.shape[:2]).copy()  # a fragment per point
+    fal, fm5 = markers.index("R_FAL"), markers.index("R_FM5")
+    costs = np.ones((n + 1, n))
+    costs[np.arange(n), np.arange(n)] = 0.05
+    costs[[n, fal], fal] = 0.11, 0.12  # as near as the network finds them
+    costs[fal, fm5] = 0.1
+    labels = np.append(np.arange(n), fal)
+    labels[fal], labels[fm5] = fm5, -1
+    decided = geometry.decide(Fragments(points, ids, tracking.spans(ids)), Labelling(labels, np.ones(n + 1)), costs,
+                              geometry.learn([t.positions(markers) for t in others]), 0.8)
+    assert decided.labels[n] == -1
+    assert np.all((decided.labels[:n] == np.arange(n)) | (decided.labels[:n] == -1))
+
+
 @pytest.mark.parametrize("data_set, patterns, left_out, trial, extra, label", [
     # walking's medial malleolus took the lateral one's label
     ("schreiber2019-walking", ["*_C*.c3d"], ["L_FME", "R_FME", "L_TAM", "R_TAM"], "2014007_C5_04.c3d", "R_TAM",
