@@ -402,6 +402,12 @@ class Labelled:
 
 BAD = 4.0  # mean squared z-score above which a fragment's label breaks the subject's geometry
 GOOD = 1.5  # ... and below which a label fits it
+# An unlabelled fragment takes the one free label it misfits by at most TAKEN where every other
+# breaks the distances (`_best_label`): in a drop jump's landing, opencap subjectC's elbow misfits
+# its own label 1.84 (the others 5.4-9). On the LOSO captures (harsh; running and walking as
+# recorded) 2.0 against GOOD: 0.7 point more right on subjectC, 0.2 on subjectA's static, no other
+# figure changed.
+TAKEN = 2.0
 
 
 def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geometry: Geometry,
@@ -816,7 +822,7 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
 
 
 def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray) -> int | None:
-    """The one free label among `candidates` that fits fragment f (misfit at most GOOD, any other
+    """The one free label among `candidates` that fits fragment f (misfit at most TAKEN, any other
     over BAD), or None."""
     fits = []
     for m in candidates:
@@ -825,7 +831,7 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
             if n:
                 fits.append((cost, int(m)))
     fits.sort()
-    if fits and fits[0][0] <= GOOD and (len(fits) == 1 or fits[1][0] > BAD):
+    if fits and fits[0][0] <= TAKEN and (len(fits) == 1 or fits[1][0] > BAD):
         return fits[0][1]
     return None
 

@@ -548,6 +548,24 @@ def test_a_short_fragment_that_misfits_the_calibrated_distances_loses_its_label(
     assert decided.labels[n] == -1 and (decided.labels[:n] == np.arange(n)).all()
 
 
+def test_an_unlabelled_fragment_takes_the_one_free_label_it_fits_about_as_well_as_a_landing_does(subject03):
+    """LUA2 seen again after frame 300, 12 mm off its place (as a drop jump's landing moves an
+    elbow marker on its bone), unlabelled: it misfits its own label's calibrated distances between
+    GOOD and TAKEN, and every other label far worse, so the calibrated check gives it LUA2."""
+    points, markers, learned = subject03
+    n, m = len(markers), markers.index("LUA2")
+    points, ids = _with_ghost(points, m, slice(300, None), 12.0)  # the marker's new fragment, n
+    points[300:, m], ids[300:, m], ids[300:, n] = np.nan, -1, n
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    labels = np.append(np.arange(n), -1)
+    state = geometry.Labelled(fragments, labels, n)
+    misfit, judged = state.misfit(n, m, geometry.calibrate(learned, state.tracks))
+    assert judged and geometry.GOOD < misfit < geometry.TAKEN  # the premise: GOOD left it unlabelled
+    plausible = [np.array([f]) for f in range(n)] + [np.array([m, markers.index("LUA1"), markers.index("LUA3")])]
+    geometry._follow_calibration(state, learned, plausible)  # the stage alone: the prior's would give it too
+    assert state.labels.tolist() == list(range(n)) + [m]
+
+
 @pytest.mark.parametrize("overlap, taken", [(4, True), (geometry.TAKE_OVER + 3, False)])
 def test_a_marker_seen_again_beside_the_ghost_its_old_fragment_took_on_takes_its_label(subject03, overlap, taken):
     """RLEL's fragment runs on `overlap` frames past the marker's new one with a ghost 40 mm off
