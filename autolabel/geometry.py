@@ -422,7 +422,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     mutual partners are exchanged among their fragments where that is clearly better; a label
     that misfits, beside a persistent unlabelled point that fits it about as well or better, is
     left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose
-    label breaks them takes the one free label that fits, or none (at the end, a fragment
+    label breaks them takes the one free label that fits, or none, and what that mirrors or
+    reverses is swapped back (at the end, a fragment
     shorter than MOVE_FRAMES breaks them where it does not fit them). Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
@@ -439,13 +440,11 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     orders = geometry.orders if subject is None else subject.orders
-    for _ in range(SWAP_PASSES):  # an order's swap can leave a tetrahedron mirrored, and the other way round
-        if not (_unmirror(state, *handed, orders, costs) | _unreverse(state, orders)):
-            break
+    _swap_back(state, handed, orders, costs)
     prior = _scaled_prior(state, geometry)
     _unscramble(state, geometry, costs, plausible, prior)
     _contest(state, costs, plausible, prior)
-    reference = _follow_calibration(state, geometry, plausible)
+    reference = _follow_calibration(state, geometry, plausible, handed, orders, costs)
     confidence = labelling.confidence.copy()
     own, judged = state.own_misfits(state.labels, reference)
     # A fragment shorter than MOVE_FRAMES is mostly a ghost by a hidden marker: it breaks the
@@ -520,6 +519,18 @@ def _reaching(state: Labelled, g: int, m: int, reference: Reference) -> list[tup
             return []
         pieces.append((frames[inside], slots[inside]))
     return pieces
+
+
+def _swap_back(state: Labelled, handed: tuple[np.ndarray, np.ndarray], orders: np.ndarray, costs: np.ndarray) -> bool:
+    """Swap back the labels that mirror the `handed` tetrahedra or reverse the `orders`, in turn
+    until neither swaps (an order's swap can leave a tetrahedron mirrored, and the other way
+    round), at most SWAP_PASSES times; whether any were swapped."""
+    swapped = False
+    for _ in range(SWAP_PASSES):
+        if not (_unmirror(state, *handed, orders, costs) | _unreverse(state, orders)):
+            break
+        swapped = True
+    return swapped
 
 
 def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, threshold: float) -> float:
@@ -802,10 +813,14 @@ def _relabel(state: Labelled, block: np.ndarray, labels: np.ndarray) -> None:
         state.move(int(f), int(m))
 
 
-def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray]) -> Reference:
+def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
+                        handed: tuple[np.ndarray, np.ndarray], orders: np.ndarray, costs: np.ndarray) -> Reference:
     """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
-    that breaks them and give an unlabelled fragment the one free label that fits it. Returns
-    the calibration of the result."""
+    that breaks them and give an unlabelled fragment the one free label that fits it; then swap
+    back the labels that mirror the `handed` tetrahedra or reverse the `orders` (`_swap_back`):
+    a free label that fits can (opencap subjectA's wrist in a squat: its radial styloid, freed of
+    the forearm's label, took the ulnar one's, free while the ulnar styloid held the radial's).
+    Returns the calibration of the result."""
     order = np.argsort(state.spans[:, 0] - state.spans[:, 1], kind="stable")
     for _ in range(2):
         reference = calibrate(geometry, state.tracks)
@@ -818,6 +833,7 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
             best = _best_label(state, int(f), reference, plausible[f])
             if best is not None:
                 state.move(int(f), best)
+    _swap_back(state, handed, orders, costs)
     return calibrate(geometry, state.tracks)
 
 

@@ -562,8 +562,39 @@ def test_an_unlabelled_fragment_takes_the_one_free_label_it_fits_about_as_well_a
     misfit, judged = state.misfit(n, m, geometry.calibrate(learned, state.tracks))
     assert judged and geometry.GOOD < misfit < geometry.TAKEN  # the premise: GOOD left it unlabelled
     plausible = [np.array([f]) for f in range(n)] + [np.array([m, markers.index("LUA1"), markers.index("LUA3")])]
-    geometry._follow_calibration(state, learned, plausible)  # the stage alone: the prior's would give it too
+    costs = np.ones((n + 1, n))
+    costs[np.arange(n), np.arange(n)] = costs[n, m] = 0.05
+    handed = learned.tetrahedra, learned.handedness
+    geometry._follow_calibration(state, learned, plausible, handed, learned.orders, costs)  # the stage alone: the prior's would give it too
     assert state.labels.tolist() == list(range(n)) + [m]
+
+
+def test_a_label_the_calibration_gives_is_swapped_back_where_it_mirrors_a_tetrahedron(data):
+    """opencap subjectA's squatsAsym1 after the first stages, as a model of subjects B and C left
+    it: until frame 200 the ulnar styloid's point holds L_wrist_radius, and the radial styloid's
+    point (freed of the forearm's label) none. The calibrated check gives the radius point the
+    free L_wrist_ulna, whose distances it keeps as well (the two styloids lie 1-9 mm apart in
+    them); that mirrors the forearm's tetrahedron, so the stage swaps the two back."""
+    from autolabel.evaluation import read_dataset
+
+    groups = read_dataset(data / "opencap-lab-activities", ["*.trc"])
+    test = next(t for t in groups["subjectA"] if t.name.endswith("squatsAsym1.trc"))
+    others = [t for s, group in groups.items() if s != "subjectA" for t in group]
+    markers = [m for m in test.labels if "HJC" not in m and all(m in t.labels for t in others + [test])]
+    learned = geometry.learn([t.positions(markers) for t in others])
+    points = np.ascontiguousarray(test.marker_points(markers))
+    n = len(markers)
+    radius, ulna = markers.index("L_wrist_radius"), markers.index("L_wrist_ulna")
+    ids = np.broadcast_to(np.arange(n), points.shape[:2]).copy()
+    ids[:200, radius], ids[:200, ulna] = n, n + 1  # the early fragments: radius's point n, ulna's n + 1
+    state = geometry.Labelled(tracking.Fragments(points, ids, tracking.spans(ids)), np.append(np.arange(n), [-1, radius]), n)
+    plausible = [np.array([f]) for f in range(n)] + [np.array([ulna, radius]), np.array([radius, ulna])]
+    costs = np.ones((n + 2, n))
+    costs[np.arange(n), np.arange(n)] = 0.05
+    costs[n, [ulna, radius]] = costs[n + 1, [radius, ulna]] = 0.05, 0.1
+    geometry._follow_calibration(state, learned, plausible, (learned.tetrahedra, learned.handedness), learned.orders,
+                                 costs)
+    assert state.labels.tolist() == list(range(n)) + [radius, ulna]
 
 
 @pytest.mark.parametrize("overlap, taken", [(4, True), (geometry.TAKE_OVER + 3, False)])
