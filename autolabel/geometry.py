@@ -521,13 +521,15 @@ def _reaching(state: Labelled, g: int, m: int, reference: Reference) -> list[tup
     return pieces
 
 
-def _swap_back(state: Labelled, handed: tuple[np.ndarray, np.ndarray], orders: np.ndarray, costs: np.ndarray) -> bool:
+def _swap_back(state: Labelled, handed: tuple[np.ndarray, np.ndarray], orders: np.ndarray, costs: np.ndarray,
+               among: set[int] | None = None) -> bool:
     """Swap back the labels that mirror the `handed` tetrahedra or reverse the `orders`, in turn
     until neither swaps (an order's swap can leave a tetrahedron mirrored, and the other way
-    round), at most SWAP_PASSES times; whether any were swapped."""
+    round), at most SWAP_PASSES times; only pairs with a label `among` these, if given; whether
+    any were swapped."""
     swapped = False
     for _ in range(SWAP_PASSES):
-        if not (_unmirror(state, *handed, orders, costs) | _unreverse(state, orders)):
+        if not (_unmirror(state, *handed, orders, costs, among) | _unreverse(state, orders, among)):
             break
         swapped = True
     return swapped
@@ -817,11 +819,12 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
                         handed: tuple[np.ndarray, np.ndarray], orders: np.ndarray, costs: np.ndarray) -> Reference:
     """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
     that breaks them and give an unlabelled fragment the one free label that fits it; then swap
-    back the labels that mirror the `handed` tetrahedra or reverse the `orders` (`_swap_back`):
-    a free label that fits can (opencap subjectA's wrist in a squat: its radial styloid, freed of
+    back the labels given that mirror the `handed` tetrahedra or reverse the `orders`
+    (`_swap_back`): a free label that fits can (opencap subjectA's wrist in a squat: its radial styloid, freed of
     the forearm's label, took the ulnar one's, free while the ulnar styloid held the radial's).
     Returns the calibration of the result."""
     order = np.argsort(state.spans[:, 0] - state.spans[:, 1], kind="stable")
+    given = set()
     for _ in range(2):
         reference = calibrate(geometry, state.tracks)
         own, judged = state.own_misfits(state.labels, reference)
@@ -833,7 +836,8 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
             best = _best_label(state, int(f), reference, plausible[f])
             if best is not None:
                 state.move(int(f), best)
-    _swap_back(state, handed, orders, costs)
+                given.add(best)
+    _swap_back(state, handed, orders, costs, given)
     return calibrate(geometry, state.tracks)
 
 
@@ -852,12 +856,17 @@ def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.nd
     return None
 
 
-def _unreverse(state: Labelled, orders: np.ndarray) -> bool:
+def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = None) -> bool:
     """Swap two labels back in the blocks (fragments holding either, overlapping in time) where,
     as labelled, at most FLIPPED of the `orders` between the two (which of them lies farther
     from a third marker) hold, two orders at least, each judged on the majority of
     CALIBRATION_FRAMES spread over the capture where the two distances differ by ORDERED / 2
-    or more (one third marker labelled wrong cannot swap the two)."""
+    or more (one third marker labelled wrong cannot swap the two). Only pairs with a label
+    `among` these, if given."""
+    pairs = [p for p in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders})
+             if among is None or not among.isdisjoint(p)]
+    if not pairs:
+        return False
     frames = _spread(0, len(state.tracks))
 
     def tallies() -> np.ndarray:  # running sums over the frames of each order's judged frames, then of those it holds in
@@ -867,7 +876,7 @@ def _unreverse(state: Labelled, orders: np.ndarray) -> bool:
                                     np.hstack([judged, judged & (gap > 0)])]), axis=0)
 
     running, swapped = tallies(), False
-    for a, b in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders}):
+    for a, b in pairs:
         pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
         starts, ends = block_spans(state.spans, blocks)
@@ -921,14 +930,15 @@ def _gaps(tracks, orders):  # pragma: no cover - compiled
 
 
 def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, orders: np.ndarray,
-              costs: np.ndarray) -> bool:
+              costs: np.ndarray, among: set[int] | None = None) -> bool:
     """Swap two labels back in the blocks where they mirror a tetrahedron (`_mirrored`), unless
     the `orders` between the two hold there (any swap within a tetrahedron restores its handedness:
     the orders tell the wrong pair, and of the others the swap the network's `costs` mind least
-    comes first); whether any were swapped."""
+    comes first); only pairs with a label `among` these, if given; whether any were swapped."""
     swapped, frames = False, _spread(0, len(state.tracks))
     sampled = None  # the tracks at `frames` and their tetrahedra's volumes, until a swap changes them
-    for a, b in _by_swap_cost(state, costs, _handed_pairs(tetrahedra)):
+    pairs = [p for p in _handed_pairs(tetrahedra) if among is None or not among.isdisjoint(p)]
+    for a, b in _by_swap_cost(state, costs, pairs):
         if sampled is None:
             sampled = state.tracks[frames], volumes(state.tracks[frames], tetrahedra)
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
