@@ -474,11 +474,13 @@ def take_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geo
     (misfit at most GOOD, any other over BAD) where the label's holders reach into it by at most
     TAKE_OVER frames at its ends and do not fit the distances there (over GOOD): those frames are cut
     from the holders as fragments of their own, unlabelled. Longest fragments first."""
+    length = fragments.spans[:, 1] - fragments.spans[:, 0] + 1
+    unlabelled = np.flatnonzero((labelling.labels < 0) & (length >= MOVE_FRAMES))
+    if not len(unlabelled):
+        return fragments, labelling
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     reference = calibrate(geometry, state.tracks)
-    length = state.spans[:, 1] - state.spans[:, 0] + 1
     ids, confidence, cuts = fragments.ids.copy(), labelling.confidence.copy(), len(length)
-    unlabelled = np.flatnonzero((state.labels < 0) & (length >= MOVE_FRAMES))
     for g in unlabelled[np.argsort(-length[unlabelled], kind="stable")].tolist():
         nearest = np.argsort(costs[g], kind="stable")[:CANDIDATES]
         fits = sorted((*state.misfit(g, int(m), reference), int(m)) for m in nearest[costs[g, nearest] <= reject])
