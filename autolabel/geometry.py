@@ -423,8 +423,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     that misfits, beside a persistent unlabelled point that fits it about as well or better, is
     left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose
     label breaks them takes the one free label that fits, or none, and what that mirrors or
-    reverses is swapped back (at the end, a fragment
-    shorter than MOVE_FRAMES breaks them where it does not fit them). Only labels the network
+    reverses is swapped back (at the end, a fragment shorter than MOVE_FRAMES breaks them where
+    it does not fit them). Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
     confidence; elsewhere, the network's margin over the labels it could take instead (`_margin`).
@@ -472,8 +472,8 @@ def take_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geo
               reject: float) -> tuple[Fragments, Labelling]:
     """Give an unlabelled fragment the one plausible label that fits the calibrated distances
     (misfit at most GOOD, any other over BAD) where the label's holders reach into it by at most
-    TAKE_OVER frames at its ends and do not fit the distances there (over GOOD): those frames are cut
-    from the holders as fragments of their own, unlabelled. Longest fragments first."""
+    TAKE_OVER frames at its ends and do not fit the distances there (over GOOD): those frames
+    are cut from the holders as fragments of their own, unlabelled. Longest fragments first."""
     length = fragments.spans[:, 1] - fragments.spans[:, 0] + 1
     unlabelled = np.flatnonzero((labelling.labels < 0) & (length >= MOVE_FRAMES))
     if not len(unlabelled):
@@ -773,9 +773,9 @@ def _contest(state: Labelled, costs: np.ndarray, plausible: list[np.ndarray], pr
     medial malleolus beside the lateral one), the label is left out: wrong is worse than
     missing. A holder that loses its label contests in turn (walking 2014004's right foot,
     labelled one along: the lateral malleolus, freed of the fifth metatarsal head's label, then
-    contests its own with the medial one). The rival takes no label here: the prior's distances are those of other
-    subjects (on running subject02, whose upper-arm plate sits turned, its LUA2 fits LUA1
-    better than LUA1 does). A calibration from this capture's own labels cannot judge: it
+    contests its own with the medial one). The rival takes no label here: the prior's distances
+    are those of other subjects (on running subject02, whose upper-arm plate sits turned, its
+    LUA2 fits LUA1 better than LUA1 does). A calibration from this capture's own labels cannot judge: it
     learned the distances of whichever point held the label. Judged on two partners or more:
     one distance cannot tell two points of a segment apart (a toe from a fifth metatarsal head,
     by the heel): there, where the rival fits the one distance (or cannot be judged, and the
@@ -822,9 +822,9 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
     """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
     that breaks them and give an unlabelled fragment the one free label that fits it; then swap
     back the labels given that mirror the `handed` tetrahedra or reverse the `orders`
-    (`_swap_back`): a free label that fits can (opencap subjectA's wrist in a squat: its radial styloid, freed of
-    the forearm's label, took the ulnar one's, free while the ulnar styloid held the radial's).
-    Returns the calibration of the result."""
+    (`_swap_back`): a free label that fits can (opencap subjectA's wrist in a squat: its radial
+    styloid, freed of the forearm's label, took the ulnar one's, free while the ulnar styloid
+    held the radial's). Returns the calibration of the result."""
     order = np.argsort(state.spans[:, 0] - state.spans[:, 1], kind="stable")
     given = set()
     for _ in range(2):

@@ -565,7 +565,8 @@ def test_an_unlabelled_fragment_takes_the_one_free_label_it_fits_about_as_well_a
     costs = np.ones((n + 1, n))
     costs[np.arange(n), np.arange(n)] = costs[n, m] = 0.05
     handed = learned.tetrahedra, learned.handedness
-    geometry._follow_calibration(state, learned, plausible, handed, learned.orders, costs)  # the stage alone: the prior's would give it too
+    # the stage alone: the prior's stage would give it the label too
+    geometry._follow_calibration(state, learned, plausible, handed, learned.orders, costs)
     assert state.labels.tolist() == list(range(n)) + [m]
 
 
@@ -587,7 +588,8 @@ def test_a_label_the_calibration_gives_is_swapped_back_where_it_mirrors_a_tetrah
     radius, ulna = markers.index("L_wrist_radius"), markers.index("L_wrist_ulna")
     ids = np.broadcast_to(np.arange(n), points.shape[:2]).copy()
     ids[:200, radius], ids[:200, ulna] = n, n + 1  # the early fragments: radius's point n, ulna's n + 1
-    state = geometry.Labelled(tracking.Fragments(points, ids, tracking.spans(ids)), np.append(np.arange(n), [-1, radius]), n)
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    state = geometry.Labelled(fragments, np.append(np.arange(n), [-1, radius]), n)
     plausible = [np.array([f]) for f in range(n)] + [np.array([ulna, radius]), np.array([radius, ulna])]
     costs = np.ones((n + 2, n))
     costs[np.arange(n), np.arange(n)] = 0.05
