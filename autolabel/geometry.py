@@ -327,12 +327,27 @@ def misfits(reference: Reference, tracks: np.ndarray, frames: np.ndarray, marker
     `frames[i]` of labelled trajectories `[F, M, 3]`: the mean clipped squared z-score over the
     partners measured there, NaN where fewer than 2 are."""
     partners = reference.partners[markers]
-    offset = tracks[frames, markers][:, None] - tracks[frames[:, None], np.maximum(partners, 0)]
-    d = np.sqrt(np.einsum("ekc,ekc->ek", offset, offset))
+    d = _distances_to_partners(np.ascontiguousarray(tracks, dtype=np.float64), np.asarray(frames, dtype=np.int64),
+                               np.asarray(markers, dtype=np.int64), reference.partners.astype(np.int64))
     z = np.minimum(((d - reference.distance[markers]) / reference.tolerance[markers]) ** 2, CLIP)
     judged = ~np.isnan(z) & (partners >= 0)
     n = judged.sum(axis=1)
     return np.where(n >= 2, np.where(judged, z, 0.0).sum(axis=1) / np.maximum(n, 1), np.nan)
+
+
+@njit(cache=True)
+def _distances_to_partners(tracks, frames, markers, partners):  # pragma: no cover - compiled
+    """Distances `[E, K]` from marker `markers[e]` to its `partners` (none, -1: to marker 0) in frame
+    `frames[e]`, with the squares summed as np.einsum("ekc,ekc->ek") adds them: x and z, then y
+    (to the bit, without its `[E, K, 3]` temporaries: a tenth of the time)."""
+    out = np.empty((len(frames), partners.shape[1]))
+    for e in range(len(frames)):
+        t, m = frames[e], markers[e]
+        for k in range(partners.shape[1]):
+            b = max(partners[m, k], 0)
+            x, y, z = tracks[t, m, 0] - tracks[t, b, 0], tracks[t, m, 1] - tracks[t, b, 1], tracks[t, m, 2] - tracks[t, b, 2]
+            out[e, k] = np.sqrt((x * x + z * z) + y * y)
+    return out
 
 
 class Labelled:
