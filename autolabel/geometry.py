@@ -466,12 +466,11 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     # geometry over GOOD. On the LOSO harsh captures the short labelled fragments over GOOD were
     # 4 ghosts of 4 (13 samples) on running, and 18 of 24 (50 of 60 samples) on opencap.
     length = state.spans[:, 1] - state.spans[:, 0] + 1
-    breaks = (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
-    for f in np.flatnonzero(state.labels >= 0):
-        if breaks[f]:  # it breaks the calibrated geometry still: better missing than wrong
-            state.move(int(f), -1)
-        elif judged[f] >= 2:  # where the geometry can judge, its fit is the confidence
-            confidence[f] = float(np.clip(1 - own[f] / BAD, 0, 1))
+    breaks = (state.labels >= 0) & (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
+    for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
+        state.move(int(f), -1)
+    fitted = (state.labels >= 0) & (judged >= 2)  # where the geometry can judge, its fit is the confidence
+    confidence[fitted] = np.clip(1 - own[fitted] / BAD, 0, 1)
     for f in np.flatnonzero((state.labels >= 0) & (judged < 2)):  # one distance cannot tell which end is wrong
         confidence[f] = _margin(state, int(f), costs[f], reference, reject)
     return Labelling(state.labels, confidence)
