@@ -894,6 +894,8 @@ def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = Non
     running, swapped = tallies(), False
     for a, b in pairs:
         pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
+        if not _may_be_reversed(running[-1], pair, len(orders)):  # most pairs: their blocks need not be found
+            continue
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
         starts, ends = block_spans(state.spans, blocks)
         firsts, lasts = np.searchsorted(frames, starts, side="left"), np.searchsorted(frames, ends, side="right")
@@ -906,6 +908,14 @@ def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = Non
             k += 1
             swapped = True
     return swapped
+
+
+def _may_be_reversed(total: np.ndarray, pair: np.ndarray, n_orders: int) -> bool:
+    """Whether any block could be `_reversed` by the orders `pair`, from the whole capture's
+    tallies `total` `[2 * n_orders]`: a block needs two of them judged without holding on VOTES / 8
+    of its frames or more (judged on VOTES / 4 or more, holding on at most half), and its tallies
+    are at most the capture's."""
+    return int(np.count_nonzero(total[pair] - total[n_orders + pair] >= VOTES / 8)) >= 2
 
 
 def _reversed(counts: np.ndarray, pair: np.ndarray, n_orders: int) -> np.ndarray:
