@@ -967,6 +967,11 @@ def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, o
     for a, b in _by_swap_cost(state, costs, pairs):
         if sampled is None:
             sampled = state.tracks[frames], volumes(state.tracks[frames], tetrahedra)
+            # per tetrahedron, the frames judged with the other handedness: a mirrored block needs
+            # (1 - FLIPPED) VOTES of them or more in the tetrahedra holding both labels
+            turned = ((np.abs(np.nan_to_num(sampled[1])) >= HANDED) & (np.sign(sampled[1]) != handedness)).sum(axis=0)
+        if turned[(tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)].sum() < (1 - FLIPPED) * VOTES:
+            continue  # most pairs: their blocks need not be found
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members),
                                frames, *sampled):
