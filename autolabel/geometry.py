@@ -69,6 +69,15 @@ class Geometry:
         return [np.isin(np.arange(len(self.partners)), group)[:, None] & np.isin(self.partners, group)
                 for group in segments(self.partners)]
 
+    @cached_property
+    def exchange_groups(self) -> list[tuple[int, ...]]:
+        """The pairs, then the triples, of mutual partners whose labels `_unscramble` exchanges
+        (worked out once per model)."""
+        rigid = partnered(self.partners)
+        mutual = rigid & rigid.T
+        pairs = [(a, int(b)) for a in range(len(self.partners)) for b in self.partners[a] if b > a and mutual[a, b]]
+        return pairs + [(a, b, int(c)) for a, b in pairs for c in self.partners[a] if c > b and mutual[b, c]]
+
     def prior(self, scale: float | np.ndarray = 1.0) -> "Reference":
         """Distances as the training subjects have them, times the subject's `scale` (one, or
         one per pair `[M, K]`), with a tolerance for a new subject."""
@@ -705,22 +714,25 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
     better (`_exchanged`). A cluster labelled in a cycle (ulna as radius, radius as elbow, elbow
     as ulna) passes every check that follows, since the capture calibrates itself on its own labels."""
     n = len(geometry.partners)
-    rigid = partnered(geometry.partners)
-    depends = rigid | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
-    mutual = rigid & rigid.T
-    pairs = [(a, int(b)) for a in range(n) for b in geometry.partners[a] if b > a and mutual[a, b]]
-    groups = pairs + [(a, b, int(c)) for a, b in pairs for c in geometry.partners[a] if c > b and mutual[b, c]]
+    depends = partnered(geometry.partners) | np.eye(n, dtype=bool)  # depends[m, b]: label m's misfit measures label b
+    groups = geometry.exchange_groups
+    padded = np.array([group + group[-1:] * (3 - len(group)) for group in groups]).reshape(-1, 3)
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     own, judged = state.own_misfits(state.labels, prior)
     allowed = [set(row.tolist()) for row in plausible]
     doubted = np.zeros(len(length), dtype=bool)  # long fragments that misfit or that the network doubts
-    for group in groups:
+
+    def holding_doubted() -> np.ndarray:  # which groups hold a doubted fragment (as found below), all at once
+        return _holding_doubted(padded, state.labels, length >= MOVE_FRAMES, (judged >= 2) & (own > GOOD), costs)
+
+    candidates = holding_doubted()
+    for i, group in enumerate(groups):
+        if not candidates[i]:  # most groups
+            continue
         # np.isin's fragments, in a quarter of its time
         members = np.flatnonzero(np.logical_or.reduce([state.labels == m for m in group]))
         doubted[members] = (length[members] >= MOVE_FRAMES) & (((judged[members] >= 2) & (own[members] > GOOD)) | (
             costs[members][:, group].min(axis=1) < costs[members, state.labels[members]] / 2))
-        if not doubted[members].any():
-            continue
         measuring = depends[:, list(group)].any(axis=1)
         for block in overlapping_blocks(state.spans, members):
             if not doubted[block].any():
@@ -729,6 +741,22 @@ def _unscramble(state: Labelled, geometry: Geometry, costs: np.ndarray, plausibl
             if exchanged is not None:
                 _relabel(state, block, exchanged)
                 own, judged = state.own_misfits(state.labels, prior)
+                candidates = holding_doubted()
+
+
+def _holding_doubted(groups: np.ndarray, labels: np.ndarray, long: np.ndarray, misfit: np.ndarray,
+                     costs: np.ndarray) -> np.ndarray:
+    """Which `groups` `[G, 3]` of labels hold a doubted fragment as `_unscramble` doubts them: a
+    `long` one whose label misfits (`misfit`), or whose network cost for another label of the
+    group is less than half its own."""
+    labelled = np.flatnonzero((labels >= 0) & long)
+    label = labels[labelled]
+    misfitting = np.zeros(costs.shape[1], dtype=bool)
+    misfitting[label[misfit[labelled]]] = True
+    nearer = np.zeros((costs.shape[1],) * 2, dtype=bool)  # [m, r]: a fragment holding m finds r twice as near
+    holder, rival = np.nonzero(costs[labelled] < costs[labelled, label][:, None] / 2)
+    nearer[label[holder], rival] = True
+    return misfitting[groups].any(axis=1) | nearer[groups[:, :, None], groups[:, None, :]].any(axis=(1, 2))
 
 
 def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring: np.ndarray, own: np.ndarray,
