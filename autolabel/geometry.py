@@ -319,10 +319,12 @@ def _calibrated(geometry: Geometry, tracks: np.ndarray) -> tuple[Reference, np.n
     """`calibrate`'s pairs, and the median distance `[M, K]` of every pair, calibrated or not."""
     d = partner_distances(geometry.partners, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
     enough = (~np.isnan(d)).sum(axis=0) >= 20
+    pairs = geometry.partners >= 0  # the others' distances are all NaN, and so their medians
+    median, spread = np.full(pairs.shape, np.nan), np.full(pairs.shape, np.nan)
     with np.errstate(invalid="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
-        median = medians(d, skip_nan=True)
-        spread = 1.4826 * medians(np.abs(d - median), skip_nan=True)
+        median[pairs] = medians(d[:, pairs], skip_nan=True)
+        spread[pairs] = 1.4826 * medians(np.abs(d[:, pairs] - median[pairs]), skip_nan=True)
     steady = spread <= 2 * geometry.within + 2.0
     usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
     calibrated = enough & steady & usual
