@@ -15,7 +15,8 @@ from itertools import combinations, permutations
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.tracking import Fragments, Labelling, block_spans, label_confidence, medians, overlapping_blocks, spans
+from autolabel.tracking import (Fragments, Labelling, block_spans, label_confidence, medians_and_deviations,
+                                overlapping_blocks, spans)
 
 RIGID_SPREAD = 8.0  # mm: a pair is rigid when its distance varies at most this much (sd) in the median training trial
 MAX_DISTANCE = 500.0  # mm: farther pairs carry too little about one marker's place
@@ -321,10 +322,8 @@ def _calibrated(geometry: Geometry, tracks: np.ndarray) -> tuple[Reference, np.n
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     pairs = geometry.partners >= 0  # the others' distances are all NaN, and so their medians
     median, spread = np.full(pairs.shape, np.nan), np.full(pairs.shape, np.nan)
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # pairs never seen together: all NaN
-        median[pairs] = medians(d[:, pairs], skip_nan=True)
-        spread[pairs] = 1.4826 * medians(np.abs(d[:, pairs] - median[pairs]), skip_nan=True)
+    median[pairs], deviation = medians_and_deviations(d[:, pairs])  # NaN: a pair never seen together
+    spread[pairs] = 1.4826 * deviation
     steady = spread <= 2 * geometry.within + 2.0
     usual = np.abs(median - geometry.distance) <= 3 * geometry.between + 10.0
     calibrated = enough & steady & usual

@@ -574,10 +574,33 @@ def medians(values: np.ndarray, skip_nan: bool) -> np.ndarray:
     one. The columns are sorted whole (numpy's vectorised sort, NaN last: a quarter of the time
     of a selection per column); a middle value is the same whichever way it is found, but for
     the sign of a zero, which the distances and misfits given here never have."""
+    return _sorted_medians(_sorted_columns(values), skip_nan).reshape(values.shape[1:])
+
+
+def medians_and_deviations(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`medians(values, skip_nan=True)` and the median absolute deviations from them,
+    `medians(np.abs(values - median), skip_nan=True)`, to the bit, from one sort: a sorted
+    column's deviations are two sorted runs, either side of its median, merged here."""
+    columns = _sorted_columns(values)
+    median = _sorted_medians(columns, True)
+    return median.reshape(values.shape[1:]), _sorted_deviations(columns, median).reshape(values.shape[1:])
+
+
+def _sorted_columns(values: np.ndarray) -> np.ndarray:
+    """The columns of `values` `[N, ...]` as rows, each sorted ascending, NaN last."""
     flat = np.ascontiguousarray(values, dtype=np.float64).reshape(len(values), int(np.prod(values.shape[1:])))
     columns = flat.T.copy()  # one row per column, contiguous
     columns.sort(axis=1)
-    return _sorted_medians(columns, skip_nan).reshape(values.shape[1:])
+    return columns
+
+
+@njit(cache=True)
+def _valid(row):  # pragma: no cover - compiled
+    """The number of values of a row sorted ascending, NaN last."""
+    n = len(row)
+    while n and np.isnan(row[n - 1]):
+        n -= 1
+    return n
 
 
 @njit(cache=True)
@@ -585,12 +608,35 @@ def _sorted_medians(rows, skip_nan):  # pragma: no cover - compiled
     """The median of every row of values sorted ascending, NaN last."""
     out = np.full(len(rows), np.nan)
     for c in range(len(rows)):
-        n = rows.shape[1]
-        while n and np.isnan(rows[c, n - 1]):
-            n -= 1
+        n = _valid(rows[c])
         if n and (skip_nan or n == rows.shape[1]):
             half = n >> 1
             out[c] = rows[c, half] if n & 1 else (rows[c, half - 1] + rows[c, half]) / 2
+    return out
+
+
+@njit(cache=True)
+def _sorted_deviations(rows, centres):  # pragma: no cover - compiled
+    """The median of |value - centre| for every row of values sorted ascending, NaN last: the
+    deviations below the centre, from it down, and those above, from it up, taken in turn by size."""
+    out = np.full(len(rows), np.nan)
+    for c in range(len(rows)):
+        n, m = _valid(rows[c]), centres[c]
+        if not n:
+            continue
+        above = 0  # the first value at the centre or above
+        while rows[c, above] < m:
+            above += 1
+        below, previous, current = above - 1, 0.0, 0.0
+        for _ in range((n >> 1) + 1):  # the deviations up to the middle one, smallest first
+            previous = current
+            if below >= 0 and (above == n or m - rows[c, below] <= rows[c, above] - m):
+                current = m - rows[c, below]  # |v - m| to the bit: v - m rounds as -(m - v)
+                below -= 1
+            else:
+                current = rows[c, above] - m
+                above += 1
+        out[c] = current if n & 1 else (previous + current) / 2
     return out
 
 

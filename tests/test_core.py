@@ -52,6 +52,18 @@ def test_vertical_axis_is_detected_on_trc_and_c3d(running, data):
     assert detect_vertical(walking.points) == 2
 
 
+def test_medians_and_deviations_are_numpys_to_the_bit():
+    rng = np.random.default_rng(0)
+    values = np.round(rng.normal(0, 10, (301, 40)), 1)  # ties, and even and odd counts below
+    values[rng.random(values.shape) < np.linspace(0, 0.9, 40)] = np.nan
+    values[:, 0] = np.nan
+    with np.errstate(invalid="ignore"), pytest.warns(RuntimeWarning):  # the all-NaN column
+        median = np.nanmedian(values, axis=0)
+        deviation = np.nanmedian(np.abs(values - median), axis=0)
+    ours = tracking.medians_and_deviations(values)
+    assert np.array_equal(ours[0], median, equal_nan=True) and np.array_equal(ours[1], deviation, equal_nan=True)
+
+
 def test_sections_split_at_local_minima_and_seed_in_the_longest_complete_run():
     counts = np.array([5, 5, 4, 5, 5, 5, 3, 3, 4, 5, 5])
     assert tracking.sections(counts) == [(0, 2), (2, 7), (7, 11)]
