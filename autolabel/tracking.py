@@ -526,7 +526,9 @@ def repair_swaps(fragments: Fragments, labelling: Labelling, estimates: np.ndarr
     expected = _by_marker(np.ascontiguousarray(estimates, dtype=np.float64))
     sample = estimates[:: max(1, len(estimates) // SWAP_SAMPLE)]
     first, second = np.triu_indices(estimates.shape[1], k=1)  # every two markers once
-    close = medians(frame_distances(sample)[:, first, second], skip_nan=False) < near
+    distance = frame_distances(sample)[:, first, second]
+    close = distance.min(axis=0) < near  # the pairs that could be: a median is at least the least value
+    close[close] = medians(distance[:, close], skip_nan=False) < near
     for a, b in zip(first[close], second[close]):
         blocks = overlapping_blocks(span, np.flatnonzero((labels == a) | (labels == b)))
         if not blocks:
