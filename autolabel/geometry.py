@@ -771,6 +771,14 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
     labels = state.labels[block].copy()
     as_labelled = labels.tolist()
     held = sorted(set(as_labelled))
+    weights = length[block]
+    frames = weights.sum()
+    broken = weights @ own[block] > BAD * frames  # the block's labels break the distances
+    network = weights @ costs[block, labels]
+    # No exchange costs less than every fragment's cheapest held label (the weights are positive,
+    # so the sum, added in the same order, is monotone in each cost): most blocks stop here.
+    if not broken and weights @ costs[block][:, held].min(axis=1) > network / 2:
+        return None
     slots, ok = [held.index(m) for m in as_labelled], [allowed[f] for f in block]
     exchanges = []  # the labels the block holds, exchanged among its fragments, each plausible
     for order in permutations(held):
@@ -779,10 +787,6 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
             exchanges.append(exchanged)
     if not exchanges:
         return None
-    weights = length[block]
-    frames = weights.sum()
-    broken = weights @ own[block] > BAD * frames  # the block's labels break the distances
-    network = weights @ costs[block, labels]
     candidates = []  # (labels, whether the network finds them twice as good)
     for exchanged in exchanges:
         preferred = weights @ costs[block, exchanged] <= network / 2
