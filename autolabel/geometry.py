@@ -64,11 +64,15 @@ class Geometry:
     orders: np.ndarray
 
     @cached_property
-    def segment_pairs(self) -> list[np.ndarray]:
-        """For each of the `segments`, which pairs `[M, K]` join two of its markers (worked out
-        once per model: every labelling asks twice)."""
-        return [np.isin(np.arange(len(self.partners)), group)[:, None] & np.isin(self.partners, group)
-                for group in segments(self.partners)]
+    def segment_pairs(self) -> np.ndarray:
+        """For each of the `segments`, the pairs `[M, K]` that join two of its markers, as flat
+        indices `[S, P]` (-1 past a segment's last; worked out once per model: every labelling asks twice)."""
+        pairs = [np.flatnonzero(np.isin(np.arange(len(self.partners)), group)[:, None] & np.isin(self.partners, group))
+                 for group in segments(self.partners)]
+        out = np.full((len(pairs), max(map(len, pairs), default=0)), -1)
+        for row, segment in zip(out, pairs):
+            row[: len(segment)] = segment
+        return out
 
     @cached_property
     def exchange_groups(self) -> list[tuple[int, ...]]:
@@ -674,16 +678,16 @@ def _scaled_prior(state: Labelled, geometry: Geometry) -> Reference:
     toe broke the prior and the fifth metatarsal head fitted it."""
     reference, median = _calibrated(geometry, state.tracks)
     whole = _size(geometry, reference)
-    seen = median / geometry.distance  # every pair's, as sampled
-    scale = np.full(geometry.partners.shape, whole)
-    for pairs in geometry.segment_pairs:
-        ratios = seen[pairs][np.isfinite(seen[pairs])]
-        if len(ratios) < 3:
-            continue
-        size = np.median(ratios)
-        if np.median(np.abs(ratios - size)) <= SEGMENT_AGREE * size:  # the pairs agree on the segment's size
-            scale[pairs] = np.clip(size, whole / SEGMENT_SCALE, whole * SEGMENT_SCALE)
-    return geometry.prior(scale)
+    seen = (median / geometry.distance).ravel()  # every pair's, as sampled
+    index = geometry.segment_pairs
+    ratios = np.where(index >= 0, seen[index], np.nan)  # [S, P]
+    ratios[~np.isfinite(ratios)] = np.nan
+    sizes, deviations = medians_and_deviations(ratios.T)
+    agreed = (np.isfinite(ratios).sum(axis=1) >= 3) & (deviations <= SEGMENT_AGREE * sizes)  # the pairs agree on the size
+    scale = np.full(seen.shape, whole)
+    for pairs, size in zip(index[agreed], sizes[agreed]):
+        scale[pairs[pairs >= 0]] = np.clip(size, whole / SEGMENT_SCALE, whole * SEGMENT_SCALE)
+    return geometry.prior(scale.reshape(geometry.partners.shape))
 
 
 SEGMENT_SCALE = 1.25  # a segment's size, relative to the whole subject's, is taken within this factor
