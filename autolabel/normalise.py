@@ -16,8 +16,30 @@ def detect_vertical(points: np.ndarray) -> int:
     if not len(points):
         raise TrialError("no frame holds two points: the vertical axis cannot be found")
     centred = points - centroids(points)[:, None]
-    spread = np.nanmedian(np.nanstd(centred, axis=1), axis=0)
+    spread = np.nanmedian(_spreads(np.ascontiguousarray(centred, dtype=np.float64)), axis=0)
     return int(np.nanargmax(spread))
+
+
+@njit(cache=True, error_model="numpy")  # a frame without points: NaN, as numpy's
+def _spreads(points):  # pragma: no cover - compiled
+    """np.nanstd(points, axis=1) `[F, 3]` of frames `[F, N, 3]`, to the bit: as numpy sums over the
+    middle axis (slot by slot, an absent point as 0.0), the mean, then the squared deviations."""
+    out = np.empty((points.shape[0], 3))
+    for t in range(points.shape[0]):
+        for k in range(3):
+            count, total = 0, 0.0
+            for j in range(points.shape[1]):
+                count += not np.isnan(points[t, j, k])
+            for j in range(points.shape[1]):
+                value = points[t, j, k] if not np.isnan(points[t, j, k]) else 0.0
+                total = value if j == 0 else total + value
+            mean = total / count
+            total = 0.0
+            for j in range(points.shape[1]):
+                deviation = points[t, j, k] - mean if not np.isnan(points[t, j, k]) else 0.0
+                total = deviation * deviation if j == 0 else total + deviation * deviation
+            out[t, k] = np.sqrt(total / count)
+    return out
 
 
 def body_radius(centred: np.ndarray) -> float:

@@ -10,7 +10,7 @@ import pytest
 from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, review, tracking
 from autolabel.fill import carried, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
-from autolabel.normalise import detect_vertical, rotation
+from autolabel.normalise import _spreads, detect_vertical, rotation
 from autolabel.simulate import score, simulate, simulate_capture
 
 
@@ -62,6 +62,16 @@ def test_medians_and_deviations_are_numpys_to_the_bit():
         deviation = np.nanmedian(np.abs(values - median), axis=0)
     ours = tracking.medians_and_deviations(values)
     assert np.array_equal(ours[0], median, equal_nan=True) and np.array_equal(ours[1], deviation, equal_nan=True)
+
+
+def test_the_vertical_axis_spreads_are_numpys_nanstd_to_the_bit():
+    rng = np.random.default_rng(0)
+    points = rng.normal(0, 300, (200, 45, 3)) + [100.0, 900.0, -50.0]
+    points[rng.random((200, 45)) < 0.3] = np.nan
+    points[0] = np.nan
+    with pytest.warns(RuntimeWarning):  # the frame without points
+        expected = np.nanstd(points, axis=1)
+    assert np.array_equal(_spreads(points), expected, equal_nan=True)
 
 
 def test_sections_split_at_local_minima_and_seed_in_the_longest_complete_run():
