@@ -198,7 +198,7 @@ def rigid_donors(points: np.ndarray, distances: Callable[[np.ndarray], np.ndarra
     d = np.sqrt(squared_distances(sample, sample)) if distances is None else distances(sample)
     seen = ~np.isnan(d)
     together = seen.sum(axis=0)
-    d = np.where(seen, d, 0.0)
+    d[~seen] = 0.0  # in place (the distances are this function's own): one [F, M, M] array fewer
     with np.errstate(invalid="ignore", divide="ignore"):  # pairs never seen together: ranked last
         mean = d.sum(axis=0) / together
         score = np.sqrt(np.maximum((d**2).sum(axis=0) / together - mean**2, 0.0)) + 0.02 * mean
