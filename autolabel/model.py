@@ -220,15 +220,19 @@ class Labeller(TrainingParams):
         origin, forward = lo.astype(np.float32), turn.astype(np.float32)
         s = self.scaling_
         out = np.empty((len(centred), len(self.markers_), 3))
+        # the box's origin and scale repeated for every point and every marker, to work on whole
+        # frames (flat): numpy's loops over three values at a time took four times as long
+        points_origin, points_units = np.tile(origin, centred.shape[1]), np.tile(to_units, centred.shape[1])
+        markers_origin, markers_units = np.tile(origin, len(self.markers_)), np.tile(to_units, len(self.markers_))
         for start in range(0, len(centred), PREDICT_CHUNK):
             chunk = centred[start : start + PREDICT_CHUNK]
             if centre is not None:
                 chunk = chunk - centre[start : start + PREDICT_CHUNK, None]
             chunk = chunk.astype(np.float32)
-            units = (chunk @ forward - origin) * to_units
-            readings = _scale(sensor_readings(units, self.grid), s["in_lo"], s["in_hi"])
-            body = _unscale(self.net_(readings), s["out_lo"], s["out_hi"]).reshape(len(chunk), -1, 3)
-            out[start : start + len(chunk)] = (body / to_units + origin) @ forward.T
+            units = ((chunk @ forward).reshape(len(chunk), -1) - points_origin) * points_units
+            readings = _scale(sensor_readings(units.reshape(chunk.shape), self.grid), s["in_lo"], s["in_hi"])
+            body = _unscale(self.net_(readings), s["out_lo"], s["out_hi"]) / markers_units + markers_origin
+            out[start : start + len(chunk)] = body.reshape(len(chunk), -1, 3) @ forward.T
         return out
 
     def estimate(self, points: np.ndarray, vertical: int) -> tuple[np.ndarray, float]:
