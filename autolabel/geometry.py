@@ -916,8 +916,10 @@ def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = Non
     CALIBRATION_FRAMES spread over the capture where the two distances differ by ORDERED / 2
     or more (one third marker labelled wrong cannot swap the two). Only pairs with a label
     `among` these, if given."""
-    pairs = [p for p in sorted({(int(min(x, y)), int(max(x, y))) for x, y, _ in orders})
-             if among is None or not among.isdisjoint(p)]
+    of_pair: dict[tuple[int, int], list[int]] = {}  # the orders between each two labels
+    for r, (x, y, _) in enumerate(orders.tolist()):
+        of_pair.setdefault((min(x, y), max(x, y)), []).append(r)
+    pairs = [p for p in sorted(of_pair) if among is None or not among.isdisjoint(p)]
     if not pairs:
         return False
     frames = _spread(0, len(state.tracks))
@@ -930,7 +932,7 @@ def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = Non
 
     running, swapped = tallies(), False
     for a, b in pairs:
-        pair = np.flatnonzero(((orders[:, 0] == a) & (orders[:, 1] == b)) | ((orders[:, 0] == b) & (orders[:, 1] == a)))
+        pair = np.array(of_pair[a, b])
         if not _may_be_reversed(running[-1], pair, len(orders)):  # most pairs: their blocks need not be found
             continue
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
