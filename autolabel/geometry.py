@@ -463,8 +463,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     unlabels a fragment is the calibration on this capture's own frames.
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
-    nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
-    plausible = [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
+    plausible = _plausible(costs, reject)
     _follow_prior(state, geometry, costs, plausible)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
@@ -484,7 +483,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
         state.move(int(f), -1)
     fitted = (state.labels >= 0) & (judged >= 2)  # where the geometry can judge, its fit is the confidence
-    confidence[fitted] = np.clip(1 - own[fitted] / BAD, 0, 1)
+    confidence[fitted] = _fit_confidence(own[fitted])
     for f in np.flatnonzero((state.labels >= 0) & (judged < 2)):  # one distance cannot tell which end is wrong
         confidence[f] = _margin(state, int(f), costs[f], reference, reject)
     return Labelling(state.labels, confidence)
@@ -509,18 +508,14 @@ def take_over(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geo
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     reference = calibrate(geometry, state.tracks)
     ids, confidence, cuts = fragments.ids.copy(), labelling.confidence.copy(), len(length)
+    plausible = dict(zip(unlabelled.tolist(), _plausible(costs[unlabelled], reject)))
     for g in unlabelled[np.argsort(-length[unlabelled], kind="stable")].tolist():
-        nearest = np.argsort(costs[g], kind="stable")[:CANDIDATES]
-        fits = sorted((*state.misfit(g, int(m), reference), int(m)) for m in nearest[costs[g, nearest] <= reject])
-        fits = [(cost, m) for cost, n, m in fits if n >= 2]
-        if not fits or fits[0][0] > GOOD or len(fits) > 1 and fits[1][0] <= BAD:
-            continue
-        fit, m = fits[0]
-        pieces = _reaching(state, g, m, reference)
+        sole = _sole_fit(state, g, reference, plausible[g], GOOD, 2)
+        pieces = [] if sole is None else _reaching(state, g, sole[1], reference)
         if not pieces:
             continue
-        state.move(g, m)  # the holders' frames inside g are g's now: their points are cut off below
-        confidence[g] = float(np.clip(1 - fit / BAD, 0, 1))
+        state.move(g, sole[1])  # the holders' frames inside g are g's now: their points are cut off below
+        confidence[g] = float(_fit_confidence(sole[0]))
         for frames, slots in pieces:
             ids[frames, slots] = cuts
             cuts += 1
@@ -897,16 +892,31 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
 def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray) -> int | None:
     """The one free label among `candidates` that fits fragment f (misfit at most TAKEN, any other
     over BAD), or None."""
-    fits = []
-    for m in candidates:
-        if state.free(f, int(m)):
-            cost, n = state.misfit(f, int(m), reference)
-            if n:
-                fits.append((cost, int(m)))
-    fits.sort()
-    if fits and fits[0][0] <= TAKEN and (len(fits) == 1 or fits[1][0] > BAD):
-        return fits[0][1]
+    sole = _sole_fit(state, f, reference, [m for m in candidates if state.free(f, int(m))], TAKEN, 1)
+    return None if sole is None else sole[1]
+
+
+def _sole_fit(state: Labelled, f: int, reference: Reference, candidates, limit: float,
+              least: int) -> tuple[float, int] | None:
+    """The one label among `candidates` whose `reference` distances fragment f fits (misfit at
+    most `limit`, judged on `least` partners or more) while it misfits every other over BAD:
+    (misfit, label), or None."""
+    fits = sorted((cost, int(m)) for m in candidates for cost, n in [state.misfit(f, int(m), reference)] if n >= least)
+    if fits and fits[0][0] <= limit and (len(fits) == 1 or fits[1][0] > BAD):
+        return fits[0]
     return None
+
+
+def _plausible(costs: np.ndarray, reject: float) -> list[np.ndarray]:
+    """For each row of network `costs` `[F, M]`, the labels it finds plausible: among the
+    CANDIDATES nearest, costing at most `reject`."""
+    nearest = np.argsort(costs, axis=1, kind="stable")[:, :CANDIDATES]
+    return [row[costs[f, row] <= reject] for f, row in enumerate(nearest)]
+
+
+def _fit_confidence(misfit):
+    """A label's confidence from its fragment's misfit (0-1): 1 at none, 0 at BAD or more."""
+    return np.clip(1 - misfit / BAD, 0, 1)
 
 
 def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = None) -> bool:
