@@ -329,6 +329,22 @@ def test_a_forearm_labelled_in_a_cycle_is_put_back_at_the_wrist(data):
     assert np.isin(decided.labels[forearm], (group[0], -1)).all()
 
 
+def test_a_movement_labelled_one_marker_along_is_left_unlabelled_where_it_breaks_the_training_distances(data):
+    """A model of one subject's walking alone labels another subject's squats one marker along
+    (knee on the shank's marker, thigh plates turned): the labelling calibrates itself to what it
+    breaks, so the training distances judge where its calibration cannot, and wrong labels give
+    way to missing ones (before: 49 % of the samples wrong, 13 % missing)."""
+    folder = data / "opencap-lab-activities"
+    walking = read_trial(folder / "subjectB" / "walking1.trc")
+    markers = [m for m in walking.labels if "HJC" not in m]
+    model = Labeller(markers=markers, epochs=30, seed=1).fit([walking])
+    squats = read_trial(folder / "subjectA" / "squats1.trc")
+    simulated = simulate(squats, markers, seed=3)
+    labelled, report = model.label(simulated.capture)
+    scores = score(labelled, simulated.truth, markers, report)
+    assert scores["wrong"] < 0.05 and scores["wrong"] <= scores["missing"]
+
+
 def test_a_subject_with_larger_feet_keeps_its_toe_labels(data):
     """opencap subjectB's feet are a sixth longer than the training subjects' (toe to heel 255 mm
     against 202-221): scaled by the whole subject, the prior took the toe's label to the fifth
