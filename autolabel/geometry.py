@@ -459,7 +459,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     it does not fit them). Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
-    confidence; elsewhere, the network's margin over the labels it could take instead (`_margin`).
+    confidence; elsewhere, the network's margin over the labels it could take instead (`_margin`);
+    beside an unlabelled rival (`_rivals`), at most the fit's margin over the rival's.
 
     With the `subject`'s own calibration (from its static trial), its handedness and orders
     stand in for the training subjects'; its distances do not (see `Calibration`). What finally
@@ -485,7 +486,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     # 4 ghosts of 4 (13 samples) on running, and 18 of 24 (50 of 60 samples) on opencap.
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     breaks = (state.labels >= 0) & (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
-    if shape_misfit(geometry, state.tracks) > STATIC_MISFIT:  # a calibration from such labels leaves out what they break
+    if shape_misfit(geometry, state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]) > STATIC_MISFIT:  # a calibration from such labels leaves out what they break
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
@@ -494,7 +495,34 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     confidence[fitted] = _fit_confidence(own[fitted])
     for f in np.flatnonzero((state.labels >= 0) & (judged < 2)):  # one distance cannot tell which end is wrong
         confidence[f] = _margin(state, int(f), costs[f], reference, reject)
+    # Beside a persistent unlabelled point that fits its label about as well, a label is as sure
+    # as its fit's margin over that point's: opencap subjectA's ulnar styloid, holding the radial
+    # one's label in a squat while the radial one was left unlabelled, fitted it as well (review
+    # recall on subjectA, truth as audited: 6.9 -> 28.3 %, frames flagged 2.2 -> 4.1 %; running
+    # and walking, harsh and as recorded: no flag changed).
+    for f, rival in _rivals(state, plausible, reference):
+        confidence[f] = min(confidence[f], float(np.clip((rival - own[f]) / BAD, 0, 1)))
     return Labelling(state.labels, confidence)
+
+
+def _rivals(state: Labelled, plausible: list[np.ndarray], reference: Reference) -> list[tuple[int, float]]:
+    """(holder, misfit) for every labelled fragment and each unlabelled one of MOVE_FRAMES or
+    more that the network finds plausible for its label and that lives beside it for PERSISTENT
+    of its frames or more: the rival's misfit for the label's `reference` distances over their
+    common frames (judged on two partners or more)."""
+    labels, span = state.labels, state.spans
+    out = []
+    for g in np.flatnonzero((labels < 0) & (span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES)).tolist():
+        for m in plausible[g].tolist():
+            holders = np.unique(state.holder[state.where(g)[0], m])
+            for f in holders[holders >= 0].tolist():
+                common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
+                if common[1] - common[0] < PERSISTENT * (span[f, 1] - span[f, 0] + 1):
+                    continue
+                rival, n = state.misfit(g, m, reference, (f,), common)
+                if n >= 2:
+                    out.append((f, rival))
+    return out
 
 
 # The tracking carries a marker's fragment on with a ghost beside it for a few frames when the

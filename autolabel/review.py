@@ -35,7 +35,12 @@ GLITCH = 1.5
 # more, 3.6 % of frames flagged (3.1 %); walking: the same. Judging the inner ends of fragments
 # cut by the capture's first or last frame as well flags walking's subjects 0.9-3.6 % (0-2.1 %).
 SEAM = 4.0
-
+# A ghost that the tracking took on some frames before a fragment's end may keep the label's
+# distances at first (10 mm off) and break them only as it drifts away: from a broken end, the
+# review goes back to where the label's path last kinked (KINK) within TAKEN_ON frames. On the
+# LOSO harsh running captures: review recall 81.2 -> 100 % (running subject03's LTH2 in Run_5,
+# 3 frames), frames flagged on subject03 1.9 -> 2.1 %, no other subject's flags changed.
+TAKEN_ON = 10  # frames
 
 def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tracks: np.ndarray,
              learned: geometry.Geometry, short: float, level: float, noise: float) -> np.ndarray:
@@ -54,9 +59,12 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
     n_markers = tracks.shape[1]
     usual = medians(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
                                      np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers), skip_nan=True)
+    kinks, usual_kink = _path_kinks(tracks, sample, noise)
+    with np.errstate(invalid="ignore"):  # NaN: no sample
+        kinked = kinks > KINK**2 * usual_kink
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
-            | _broken_ends(fragments, labelling, tracks, reference, usual)
-            | _glitches(fragments, labelling, inside, tracks, reference, usual, sample, noise))
+            | _broken_ends(fragments, labelling, tracks, reference, usual, kinked)
+            | _glitches(fragments, labelling, inside, tracks, reference, usual, kinks, usual_kink))
 
 
 def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
@@ -66,10 +74,11 @@ def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
 
 
 def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray, reference: geometry.Reference,
-                 usual: np.ndarray) -> np.ndarray:
+                 usual: np.ndarray, kinked: np.ndarray) -> np.ndarray:
     """Frames `[F]` where a labelled fragment, in its first or last END_FRAMES frames, keeps its
     label's distances calibrated on this capture (`geometry.calibrate`) SPIKE worse than the
-    label usually does in it (its median misfit `usual` `[M]`)."""
+    label usually does in it (its median misfit `usual` `[M]`), and from such an end to the
+    nearest frame within TAKEN_ON where its label's path kinks (`kinked` `[F, M]`)."""
     labelled = np.flatnonzero(labelling.labels >= 0)
     first, last = fragments.spans[labelled, 0], fragments.spans[labelled, 1]
     frames = np.concatenate([np.minimum(first + k, last) for k in range(END_FRAMES)]
@@ -77,18 +86,24 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
     markers = np.tile(labelling.labels[labelled], 2 * END_FRAMES)
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
     out = np.zeros(len(tracks), dtype=bool)
-    out[frames[excess > SPIKE]] = True
+    broken = excess > SPIKE
+    out[frames[broken]] = True
+    step = np.repeat([1, -1], END_FRAMES * len(labelled))  # inwards: on from a first end, back from a last one
+    bound = np.concatenate([np.tile(last, END_FRAMES), np.tile(first, END_FRAMES)])
+    for frame, marker, inwards, stop in zip(frames[broken], markers[broken], step[broken], bound[broken]):
+        reach = np.arange(frame, np.clip(frame + inwards * TAKEN_ON, min(stop, frame), max(stop, frame)) + inwards, inwards)
+        kink = np.flatnonzero(kinked[reach[1:], marker])  # the end's own kink: where the label goes on, or stops
+        if len(kink):
+            out[reach[: kink[0] + 2]] = True
     return out
 
 
 def _glitches(fragments: Fragments, labelling: Labelling, inside: np.ndarray, tracks: np.ndarray,
-              reference: geometry.Reference, usual: np.ndarray, sample: np.ndarray, noise: float) -> np.ndarray:
-    """Frames `[F]` holding a sample off its label's path (KINK times the label's median kink
-    over the `sample` frames, or the `noise` where that is less) that keeps the label's
-    calibrated distances GLITCH worse than usual, or the first or last frame of a labelled
-    fragment `inside` the capture `[fragments]` where the path kinks SEAM times as much."""
-    kinks, midpoint = _kinks(tracks)
-    usual_kink = np.maximum(medians(midpoint[sample], skip_nan=True), noise**2)  # NaN: a label with no midpoint
+              reference: geometry.Reference, usual: np.ndarray, kinks: np.ndarray, usual_kink: np.ndarray) -> np.ndarray:
+    """Frames `[F]` holding a sample off its label's path (`kinks` `[F, M]` over KINK² times the
+    label's `usual_kink`) that keeps the label's calibrated distances GLITCH worse than usual, or
+    the first or last frame of a labelled fragment `inside` the capture `[fragments]` where the
+    path kinks SEAM times as much."""
     with np.errstate(invalid="ignore"):  # NaN: no sample
         frames, markers = np.nonzero(kinks > KINK**2 * usual_kink)
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
@@ -100,6 +115,13 @@ def _glitches(fragments: Fragments, labelling: Labelling, inside: np.ndarray, tr
     out[frames[excess > GLITCH]] = True
     out[ends[jumps]] = True
     return out
+
+
+def _path_kinks(tracks: np.ndarray, sample: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """`_kinks` of the trajectories `tracks` `[F, M, 3]`, and each label's usual kink `[M]`: its
+    median over the `sample` frames, or the measurement `noise` (mm) squared where that is more."""
+    kinks, midpoint = _kinks(tracks)
+    return kinks, np.maximum(medians(midpoint[sample], skip_nan=True), noise**2)  # NaN: a label with no midpoint
 
 
 def _kinks(tracks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

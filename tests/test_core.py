@@ -407,6 +407,24 @@ def test_a_ghost_taken_on_at_a_fragment_end_lands_in_the_review_ranges(model, ru
     assert reviewed(dataclasses.replace(fragments, points=ghosted))[299]
 
 
+def test_a_ghost_that_drifts_off_before_a_fragment_end_is_reviewed_back_to_where_it_was_taken_on(model, running):
+    """The tracking carried a hidden marker's fragment on to a ghost for its last 5 frames, which
+    left the marker's path 10 mm off and drifted away to 50 mm: only the last frames break the
+    label's distances, and the review goes back from them to where the path kinked (running
+    subject03's LTH2 in Run_5, in the harsh LOSO captures)."""
+    a = model.markers_.index("RTB2")
+    capture, truth, fragments, true_labels = _hidden(model, running, a, (300, 320))
+    labelling = tracking.Labelling(true_labels, np.ones(len(true_labels)))
+    f = int(np.flatnonzero((true_labels == a) & (fragments.spans[:, 1] == 299))[0])
+    ghosted = fragments.points.copy()
+    for k, t in enumerate(range(295, 300)):
+        ghosted[t, fragments.ids[t] == f] += [10.0 * (k + 1), 0.0, 0.0]
+    moved = dataclasses.replace(fragments, points=ghosted)
+    reviewed = review.doubtful(moved, labelling, labelling, moved.trajectories(labelling, len(model.markers_)),
+                               model.geometry_, 6, 0.3, model.noise)
+    assert reviewed[295:300].all() and not reviewed[290:294].any()
+
+
 def test_a_ghost_taken_on_for_one_frame_inside_a_fragment_lands_in_the_review_ranges(model, running):
     """A fragment that holds a ghost 25 mm off its marker for one frame in its middle (where the
     marker was hidden for that frame and the ghost sat within the tracking's gate): that frame
@@ -443,8 +461,9 @@ def test_a_label_that_jumps_where_its_fragment_begins_is_reviewed(model, running
 
     def reviewed(points):
         moved = dataclasses.replace(fragments, points=points)
-        return review._glitches(moved, labelling, inside, moved.trajectories(labelling, len(model.markers_)), blind,
-                                np.zeros(len(model.markers_)), np.arange(len(points)), model.noise)
+        tracks = moved.trajectories(labelling, len(model.markers_))
+        kinks, usual_kink = review._path_kinks(tracks, np.arange(len(points)), model.noise)
+        return review._glitches(moved, labelling, inside, tracks, blind, np.zeros(len(model.markers_)), kinks, usual_kink)
 
     jumped = fragments.points.copy()
     jumped[320, fragments.ids[320] == f] += [20.0, 0.0, 0.0]
@@ -565,6 +584,28 @@ def _with_ghost(points: np.ndarray, m: int, frames: slice, offset: float) -> tup
     points[frames, n] = points[frames, m] + offset * direction
     ids = np.concatenate([np.broadcast_to(np.arange(n), (len(points), n)), np.full((len(points), 1), -1)], axis=1)
     return points, ids
+
+
+def test_a_label_beside_an_unlabelled_point_that_fits_it_as_well_is_doubted(subject03):
+    """An unlabelled point 4 mm from LUA2 all trial, which keeps LUA2's distances about as well,
+    and which the network finds less near than the holder (so the label stays): the holder's
+    confidence is its fit's margin over the rival's, under the review level; without the rival, high."""
+    points, markers, learned = subject03
+    n, m = len(markers), markers.index("LUA2")
+
+    def decided(offset: float) -> tracking.Labelling:
+        moved, ids = _with_ghost(points, m, slice(None), offset)
+        ids[:, n] = n
+        fragments = tracking.Fragments(moved, ids, tracking.spans(ids))
+        costs = np.ones((n + 1, n))
+        costs[np.arange(n), np.arange(n)] = 0.05
+        costs[n, m] = 0.05 + 2 * geometry.TIE
+        labelling = tracking.Labelling(np.append(np.arange(n), -1), np.ones(n + 1))
+        return geometry.decide(fragments, labelling, costs, learned, 0.8)
+
+    beside, far = decided(4.0), decided(400.0)
+    assert beside.labels[m] == far.labels[m] == m and beside.labels[n] == -1
+    assert beside.confidence[m] < 0.3 < far.confidence[m]
 
 
 def test_a_short_fragment_that_misfits_the_calibrated_distances_loses_its_label(subject03):
