@@ -8,6 +8,7 @@ geometry disposes.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from itertools import combinations, permutations
@@ -486,7 +487,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     # 4 ghosts of 4 (13 samples) on running, and 18 of 24 (50 of 60 samples) on opencap.
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     breaks = (state.labels >= 0) & (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
-    if shape_misfit(geometry, state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]) > STATIC_MISFIT:  # a calibration from such labels leaves out what they break
+    sample = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
+    if shape_misfit(geometry, sample) > STATIC_MISFIT:  # a calibration from such labels leaves out what they break
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
@@ -510,19 +512,26 @@ def _rivals(state: Labelled, plausible: list[np.ndarray], reference: Reference) 
     more that the network finds plausible for its label and that lives beside it for PERSISTENT
     of its frames or more: the rival's misfit for the label's `reference` distances over their
     common frames (judged on two partners or more)."""
-    labels, span = state.labels, state.spans
+    span = state.spans
     out = []
-    for g in np.flatnonzero((labels < 0) & (span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES)).tolist():
-        for m in plausible[g].tolist():
-            holders = np.unique(state.holder[state.where(g)[0], m])
-            for f in holders[holders >= 0].tolist():
-                common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
-                if common[1] - common[0] < PERSISTENT * (span[f, 1] - span[f, 0] + 1):
-                    continue
-                rival, n = state.misfit(g, m, reference, (f,), common)
-                if n >= 2:
-                    out.append((f, rival))
+    for g in np.flatnonzero((state.labels < 0) & (span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES)).tolist():
+        for m, f, common in _beside(state, g, plausible[g]):
+            rival, n = state.misfit(g, m, reference, (f,), common)
+            if n >= 2:
+                out.append((f, rival))
     return out
+
+
+def _beside(state: Labelled, g: int, labels: np.ndarray) -> Iterator[tuple[int, int, tuple[int, int]]]:
+    """(label, holder, their common frames) for each of the `labels` and each fragment that
+    holds it beside fragment g for PERSISTENT of its own frames or more."""
+    span = state.spans
+    for m in labels.tolist():
+        holders = np.unique(state.holder[state.where(g)[0], m])
+        for f in holders[holders >= 0].tolist():
+            common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
+            if common[1] - common[0] >= PERSISTENT * (span[f, 1] - span[f, 0] + 1):
+                yield m, f, common
 
 
 # The tracking carries a marker's fragment on with a ghost beside it for a few frames when the
@@ -868,24 +877,19 @@ def _contest(state: Labelled, costs: np.ndarray, plausible: list[np.ndarray], pr
     rivals = np.flatnonzero((labels < 0) & (length >= MOVE_FRAMES))
     queue = rivals[np.argsort(-length[rivals], kind="stable")].tolist()
     for g in queue:  # grows as it goes: a holder that loses its label is a rival in turn
-        for m in plausible[g].tolist():
-            holders = np.unique(state.holder[state.where(g)[0], m])
-            for f in holders[holders >= 0].tolist():
-                common = (max(span[f, 0], span[g, 0]), min(span[f, 1], span[g, 1]) + 1)
-                if common[1] - common[0] < PERSISTENT * length[f]:
-                    continue
-                held, n_held = state.misfit(f, m, prior, (g,), common)
-                rival, n_rival = state.misfit(g, m, prior, (f,), common)
-                if min(n_held, n_rival) < 2:  # the rival fits the one distance, or only the holder is judged, badly
-                    alike = rival <= GOOD if n_rival else not (n_held and held <= GOOD)
-                    loses = alike and costs[g, m] <= costs[f, m] + TIE
-                else:  # the holder misfits and the rival clearly less, or the rival fits as well and the network ties
-                    loses = (held > GOOD and rival <= BAD and rival < CLEAR * held
-                             or rival <= min(held, GOOD) and costs[g, m] <= costs[f, m] + TIE)
-                if loses:
-                    state.move(f, -1)
-                    if length[f] >= MOVE_FRAMES:
-                        queue.append(f)
+        for m, f, common in _beside(state, g, plausible[g]):
+            held, n_held = state.misfit(f, m, prior, (g,), common)
+            rival, n_rival = state.misfit(g, m, prior, (f,), common)
+            if min(n_held, n_rival) < 2:  # the rival fits the one distance, or only the holder is judged, badly
+                alike = rival <= GOOD if n_rival else not (n_held and held <= GOOD)
+                loses = alike and costs[g, m] <= costs[f, m] + TIE
+            else:  # the holder misfits and the rival clearly less, or the rival fits as well and the network ties
+                loses = (held > GOOD and rival <= BAD and rival < CLEAR * held
+                         or rival <= min(held, GOOD) and costs[g, m] <= costs[f, m] + TIE)
+            if loses:
+                state.move(f, -1)
+                if length[f] >= MOVE_FRAMES:
+                    queue.append(f)
 
 
 TIE = 0.05  # network costs this close (15 mm of the reach, on average) cannot tell two points apart

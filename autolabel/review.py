@@ -42,6 +42,7 @@ SEAM = 4.0
 # 3 frames), frames flagged on subject03 1.9 -> 2.1 %, no other subject's flags changed.
 TAKEN_ON = 10  # frames
 
+
 def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tracks: np.ndarray,
              learned: geometry.Geometry, short: float, level: float, noise: float) -> np.ndarray:
     """Frames `[F]` to review: labels `decided` with less confidence than `level` (given or
@@ -59,12 +60,10 @@ def doubtful(fragments: Fragments, decided: Labelling, labelling: Labelling, tra
     n_markers = tracks.shape[1]
     usual = medians(geometry.misfits(reference, tracks, np.repeat(sample, n_markers),
                                      np.tile(np.arange(n_markers), len(sample))).reshape(-1, n_markers), skip_nan=True)
-    kinks, usual_kink = _path_kinks(tracks, sample, noise)
-    with np.errstate(invalid="ignore"):  # NaN: no sample
-        kinked = kinks > KINK**2 * usual_kink
+    kinks, usual_kink, kinked = _path_kinks(tracks, sample, noise)
     return (_held_by(fragments, (decided.labels >= 0) & (decided.confidence < level)) | _held_by(fragments, brief)
             | _broken_ends(fragments, labelling, tracks, reference, usual, kinked)
-            | _glitches(fragments, labelling, inside, tracks, reference, usual, kinks, usual_kink))
+            | _glitches(fragments, labelling, inside, tracks, reference, usual, kinks, usual_kink, kinked))
 
 
 def _held_by(fragments: Fragments, chosen: np.ndarray) -> np.ndarray:
@@ -99,13 +98,13 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
 
 
 def _glitches(fragments: Fragments, labelling: Labelling, inside: np.ndarray, tracks: np.ndarray,
-              reference: geometry.Reference, usual: np.ndarray, kinks: np.ndarray, usual_kink: np.ndarray) -> np.ndarray:
-    """Frames `[F]` holding a sample off its label's path (`kinks` `[F, M]` over KINK² times the
-    label's `usual_kink`) that keeps the label's calibrated distances GLITCH worse than usual, or
-    the first or last frame of a labelled fragment `inside` the capture `[fragments]` where the
-    path kinks SEAM times as much."""
-    with np.errstate(invalid="ignore"):  # NaN: no sample
-        frames, markers = np.nonzero(kinks > KINK**2 * usual_kink)
+              reference: geometry.Reference, usual: np.ndarray, kinks: np.ndarray, usual_kink: np.ndarray,
+              kinked: np.ndarray) -> np.ndarray:
+    """Frames `[F]` holding a sample off its label's path (`kinked` `[F, M]`: its `kinks` over
+    KINK² times the label's `usual_kink`) that keeps the label's calibrated distances GLITCH worse
+    than usual, or the first or last frame of a labelled fragment `inside` the capture
+    `[fragments]` where the path kinks SEAM times as much."""
+    frames, markers = np.nonzero(kinked)
     excess = geometry.misfits(reference, tracks, frames, markers) - usual[markers]
     judged = np.flatnonzero(inside & (labelling.labels >= 0))
     ends, labels = fragments.spans[judged].T.ravel(), np.tile(labelling.labels[judged], 2)
@@ -117,11 +116,14 @@ def _glitches(fragments: Fragments, labelling: Labelling, inside: np.ndarray, tr
     return out
 
 
-def _path_kinks(tracks: np.ndarray, sample: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
-    """`_kinks` of the trajectories `tracks` `[F, M, 3]`, and each label's usual kink `[M]`: its
-    median over the `sample` frames, or the measurement `noise` (mm) squared where that is more."""
+def _path_kinks(tracks: np.ndarray, sample: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_kinks` `[F, M]` of the trajectories `tracks` `[F, M, 3]`; each label's usual kink `[M]`, its
+    median over the `sample` frames, or the measurement `noise` (mm) squared where that is more;
+    and where the path kinks KINK times as much `[F, M]`."""
     kinks, midpoint = _kinks(tracks)
-    return kinks, np.maximum(medians(midpoint[sample], skip_nan=True), noise**2)  # NaN: a label with no midpoint
+    usual_kink = np.maximum(medians(midpoint[sample], skip_nan=True), noise**2)  # NaN: a label with no midpoint
+    with np.errstate(invalid="ignore"):  # NaN: no sample
+        return kinks, usual_kink, kinks > KINK**2 * usual_kink
 
 
 def _kinks(tracks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

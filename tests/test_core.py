@@ -462,8 +462,8 @@ def test_a_label_that_jumps_where_its_fragment_begins_is_reviewed(model, running
     def reviewed(points):
         moved = dataclasses.replace(fragments, points=points)
         tracks = moved.trajectories(labelling, len(model.markers_))
-        kinks, usual_kink = review._path_kinks(tracks, np.arange(len(points)), model.noise)
-        return review._glitches(moved, labelling, inside, tracks, blind, np.zeros(len(model.markers_)), kinks, usual_kink)
+        kinks = review._path_kinks(tracks, np.arange(len(points)), model.noise)
+        return review._glitches(moved, labelling, inside, tracks, blind, np.zeros(len(model.markers_)), *kinks)
 
     jumped = fragments.points.copy()
     jumped[320, fragments.ids[320] == f] += [20.0, 0.0, 0.0]
