@@ -250,10 +250,7 @@ class Calibration:
 
 
 STATIC_MISFIT = 2.5  # a static trial whose labelling breaks the training distances more (`shape_misfit`) calibrates nothing
-# (on five running static trials: 1.2-2.3 as truly labelled, 3.3-5.4 as labelled by models that had never seen the pose);
-# nor is a capture so labelled judged by its own calibration alone (`decide`). On the LOSO captures, labelled by models
-# of the other subjects, every labelling fits better (opencap: 1.0-1.9); labelled by opencap models of walking alone,
-# the squats and sit-to-stand trials are labelled one marker along and misfit 5.8-7.0 (their truth 2.6-2.9).
+# (on five running static trials: 1.2-2.3 as truly labelled, 3.3-5.4 as labelled by models that had never seen the pose)
 # A static pose is one pose: flat tetrahedra turn in it. So a static trial calibrates the
 # tetrahedra whose handedness is at least STATIC_HANDED, of markers that fit the training
 # distances (`_fits_prior`), and keeps the training's that it does not turn.
@@ -466,8 +463,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     With the `subject`'s own calibration (from its static trial), its handedness and orders
     stand in for the training subjects'; its distances do not (see `Calibration`). What finally
     unlabels a fragment is the calibration on this capture's own frames; where the labelling as a
-    whole breaks the training distances (`STATIC_MISFIT`), the scaled prior too, for the fragments
-    that the calibration judges on fewer than two partners.
+    whole breaks the training distances (its `shape_misfit` over BAD), the scaled prior too, for
+    the fragments that the calibration judges on fewer than two partners.
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     plausible = _plausible(costs, reject)
@@ -487,8 +484,12 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     # 4 ghosts of 4 (13 samples) on running, and 18 of 24 (50 of 60 samples) on opencap.
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     breaks = (state.labels >= 0) & (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
+    # On the LOSO captures, labelled by models of the other subjects, every labelling misfits the
+    # training distances 1.0-1.9 (opencap); labelled by opencap models of walking alone, the squats
+    # and sit-to-stand trials are labelled one marker along and misfit 5.8-7.0 (their truth 2.6-2.9),
+    # and subjectB's drop jump, labelled right by a model of subjectA's walking, 2.5 (its truth 2.8).
     sample = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
-    if shape_misfit(geometry, sample) > STATIC_MISFIT:  # a calibration from such labels leaves out what they break
+    if shape_misfit(geometry, sample) > BAD:  # the labelling breaks them as a whole: its calibration left out what it breaks
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
