@@ -484,12 +484,14 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     # 4 ghosts of 4 (13 samples) on running, and 18 of 24 (50 of 60 samples) on opencap.
     length = state.spans[:, 1] - state.spans[:, 0] + 1
     breaks = (state.labels >= 0) & (judged > 0) & (own > np.where(length < MOVE_FRAMES, GOOD, BAD))
-    # On the LOSO captures, labelled by models of the other subjects, every labelling misfits the
-    # training distances 1.0-1.9 (opencap); labelled by opencap models of walking alone, the squats
-    # and sit-to-stand trials are labelled one marker along and misfit 5.8-7.0 (their truth 2.6-2.9),
-    # and subjectB's drop jump, labelled right by a model of subjectA's walking, 2.5 (its truth 2.8).
+    # A labelling that breaks the training distances as a whole (over BAD) calibrated the capture
+    # without the pairs it breaks, so the scaled prior judges where the calibration cannot. On the
+    # LOSO captures, labelled by models of the other subjects, every labelling misfits them 1.0-1.9
+    # (opencap); labelled by opencap models of walking alone, the squats and sit-to-stand trials are
+    # labelled one marker along and misfit 5.8-7.0 (their truth 2.6-2.9), and subjectB's drop jump,
+    # labelled right by a model of subjectA's walking, 2.5 (its truth 2.8).
     sample = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
-    if shape_misfit(geometry, sample) > BAD:  # the labelling breaks them as a whole: its calibration left out what it breaks
+    if shape_misfit(geometry, sample) > BAD:
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
