@@ -269,7 +269,7 @@ def calibration(geometry: Geometry, tracks: np.ndarray) -> Calibration | None:
     fits = _fits_prior(geometry, tracks)
     rigid = partnered(partners)
     mutual = rigid & rigid.T
-    sample = tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
+    sample = _sampled(tracks)
     found = {tuple(sorted((m, int(b), int(c), int(d))))
              for m, row in enumerate(partners) for b, c, d in combinations(row[row >= 0], 3)
              if mutual[b, c] and mutual[b, d] and mutual[c, d]}
@@ -304,7 +304,7 @@ def _fits_prior(geometry: Geometry, tracks: np.ndarray) -> np.ndarray:
     """Which markers `[M]` of labelled trajectories keep the training subjects' distances (scaled
     to this subject) to their partners: median clipped squared z-score at most GOOD. A marker
     labelled wrong in a static trial breaks them, and calibrates nothing."""
-    fit = _prior_misfits(geometry, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
+    fit = _prior_misfits(geometry, _sampled(tracks))
     if fit is None:
         return np.zeros(len(geometry.partners), dtype=bool)
     with warnings.catch_warnings():
@@ -323,7 +323,7 @@ def calibrate(geometry: Geometry, tracks: np.ndarray) -> Reference:
 
 def _calibrated(geometry: Geometry, tracks: np.ndarray) -> tuple[Reference, np.ndarray]:
     """`calibrate`'s pairs, and the median distance `[M, K]` of every pair, calibrated or not."""
-    d = partner_distances(geometry.partners, tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)])
+    d = partner_distances(geometry.partners, _sampled(tracks))
     enough = (~np.isnan(d)).sum(axis=0) >= 20
     pairs = geometry.partners >= 0  # the others' distances are all NaN, and so their medians
     median, spread = np.full(pairs.shape, np.nan), np.full(pairs.shape, np.nan)
@@ -490,8 +490,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     # (opencap); labelled by opencap models of walking alone, the squats and sit-to-stand trials are
     # labelled one marker along and misfit 5.8-7.0 (their truth 2.6-2.9), and subjectB's drop jump,
     # labelled right by a model of subjectA's walking, 2.5 (its truth 2.8).
-    sample = state.tracks[:: max(1, len(state.tracks) // CALIBRATION_FRAMES)]
-    if shape_misfit(geometry, sample) > BAD:
+    if shape_misfit(geometry, _sampled(state.tracks)) > BAD:
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
@@ -1084,6 +1083,11 @@ def _orders_hold(state: Labelled, orders: np.ndarray, a: int, b: int, block: np.
     counts = np.concatenate([judged.sum(axis=0), (judged & (gap > 0)).sum(axis=0)])[None]
     _, judged_orders, holding = _order_votes(counts, np.arange(len(pair)), len(pair))
     return bool(judged_orders[0] >= 2 and holding[0] > (1 - FLIPPED) * judged_orders[0])
+
+
+def _sampled(tracks: np.ndarray) -> np.ndarray:
+    """Every k-th frame of `tracks`, about CALIBRATION_FRAMES of them (or all)."""
+    return tracks[:: max(1, len(tracks) // CALIBRATION_FRAMES)]
 
 
 def _spread(start: int, stop: int) -> np.ndarray:

@@ -90,7 +90,8 @@ def _broken_ends(fragments: Fragments, labelling: Labelling, tracks: np.ndarray,
     step = np.repeat([1, -1], END_FRAMES * len(labelled))  # inwards: on from a first end, back from a last one
     bound = np.concatenate([np.tile(last, END_FRAMES), np.tile(first, END_FRAMES)])
     for frame, marker, inwards, stop in zip(frames[broken], markers[broken], step[broken], bound[broken]):
-        reach = np.arange(frame, np.clip(frame + inwards * TAKEN_ON, min(stop, frame), max(stop, frame)) + inwards, inwards)
+        end = min(frame + TAKEN_ON, stop) if inwards > 0 else max(frame - TAKEN_ON, stop)
+        reach = np.arange(frame, end + inwards, inwards)
         kink = np.flatnonzero(kinked[reach[1:], marker])  # the end's own kink: where the label goes on, or stops
         if len(kink):
             out[reach[: kink[0] + 2]] = True
