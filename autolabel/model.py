@@ -43,8 +43,8 @@ HEADING_STEP = 30.0  # degrees
 SEARCH_FRAMES = 40
 HEADING_FRAMES = 120  # frames, spread over the capture, whose mean shape corrects the heading found
 # Procrustes corrections after the search. On five simulated captures the first turned the
-# heading by 2-12 degrees, the second by under 0.1 and the third by under 0.002.
-HEADING_CORRECTIONS = 3
+# heading by 2-12 degrees, the second by under 0.1 and a third would by under 0.002.
+HEADING_CORRECTIONS = 2
 
 
 class ModelFileError(TrialError):
@@ -260,25 +260,27 @@ class Labeller(TrainingParams):
         heading = min(candidates, key=lambda h: geometry.shape_misfit(
             self.geometry_, self._paired(search, rotation(vertical, h))))
         for _ in range(HEADING_CORRECTIONS):
-            heading += self._heading_correction(sample, rotation(vertical, heading))
-        turn = rotation(vertical, heading)
-        size = geometry.relative_size(self.geometry_, self._paired(sample, turn))
-        est = self._predict(points, turn, *(self.box_ * size), centre=centre)
+            correction, paired = self._heading_correction(sample, rotation(vertical, heading))
+            heading += correction
+        # the last correction's pairing, a tenth of a degree from the heading: the same points paired
+        size = geometry.relative_size(self.geometry_, paired)
+        est = self._predict(points, rotation(vertical, heading), *(self.box_ * size), centre=centre)
         est += centre[:, None]  # in place: one capture-sized array fewer
         return est, float(heading)
 
-    def _heading_correction(self, centred: np.ndarray, turn: np.ndarray) -> float:
-        """Angle that turns the body frame `turn` onto the training shape, after pairing points with estimates.
+    def _heading_correction(self, centred: np.ndarray, turn: np.ndarray) -> tuple[float, np.ndarray]:
+        """Angle that turns the body frame `turn` onto the training shape, and the points paired
+        with the estimates under `turn` (`_paired`) that gave it.
 
         The paired points give the subject's mean shape, whose Procrustes angle to the mean
         shape of the training trials corrects a heading known only roughly.
         """
-        paired = self._paired(centred, turn) @ turn
+        paired = self._paired(centred, turn)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # a marker the capture lacks: never paired
-            shape = np.nanmean(paired, axis=0)
+            shape = np.nanmean(paired @ turn, axis=0)
         known = ~np.isnan(shape[:, 0])
-        return -_mean_shape_angle(shape[known], self.reference_shape_[known])
+        return -_mean_shape_angle(shape[known], self.reference_shape_[known]), paired
 
     def _paired(self, centred: np.ndarray, turn: np.ndarray) -> np.ndarray:
         """The points `[F, M, 3]` paired one to one with the network's estimates under the body
