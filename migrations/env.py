@@ -11,7 +11,7 @@ def render_item(type_, obj, autogen_context):
         return False
     if isinstance(obj, UTCDateTime):
         return "sa.DateTime(timezone=True)"
-    if obj is JSONType:
+    if isinstance(obj, JSONType):
         autogen_context.imports.add("from sqlalchemy.dialects import postgresql")
         return 'sa.JSON().with_variant(postgresql.JSONB(), "postgresql")'
     return False

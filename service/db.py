@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any
 
 from sqlalchemy import (JSON, CheckConstraint, DateTime, Engine, MetaData, create_engine, event, inspect, make_url,
                         text)
-from sqlalchemy.dialects.postgresql import JSONB
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from sqlalchemy.sql.elements import TextClause
@@ -60,7 +59,20 @@ class UTCDateTime(TypeDecorator):
         return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
 
 
-JSONType = JSON().with_variant(JSONB(), "postgresql")
+class JSONType(TypeDecorator):
+    """JSON, stored as JSONB on PostgreSQL. Its dialect is imported only where one is used: on
+    SQLite, the command line spares the 0.07 s it takes (`autolabel keys list`)."""
+
+    impl = JSON
+    cache_ok = True
+    should_evaluate_none = True  # as JSON's: None is stored as JSON null
+
+    def load_dialect_impl(self, dialect: Any) -> Any:
+        if dialect.name == "postgresql":
+            from sqlalchemy.dialects.postgresql import JSONB
+
+            return dialect.type_descriptor(JSONB())
+        return dialect.type_descriptor(JSON())
 
 
 def is_one_of(column: str, values: tuple[str, ...]) -> TextClause:
