@@ -57,23 +57,21 @@ def _pair_frames(estimates, points):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _columns(cost, nearest_first=False):  # pragma: no cover - compiled
+def _columns(cost, reduce_rows=False):  # pragma: no cover - compiled
     """The column of every row of `cost` `[R, C]`, R <= C: shortest augmenting paths (Crouse 2016,
     "On implementing 2D rectangular assignment algorithms"), one row at a time. Columns are
     scanned from the last, and of equally short paths the first found that ends at a free column
     wins, as in scipy, so that ties resolve alike (a constant matrix: the identity).
 
-    `nearest_first` first pairs every row with its column of strictly least cost where no other
-    row's least cost lies in that column: an optimal start (the row's dual is that cost), so only
-    the rows in contention search for paths. The least total is the same, and so are the pairs
-    wherever one assignment is the best (distances between points); where several tie, they may
-    differ from scipy's. Pairing a frame's points with the estimates, most rows start paired."""
+    `reduce_rows` starts from `_reduce_rows`' pairs, so that few rows search for paths. The least
+    total is the same, and so are the pairs wherever one assignment is the best (distances
+    between points); where several tie, they may differ from scipy's."""
     n_rows, n_cols = cost.shape
     reduced = cost - cost.min()
     u, v = np.zeros(n_rows), np.zeros(n_cols)  # the dual variables of rows and columns
     col_of, row_of = np.full(n_rows, -1), np.full(n_cols, -1)
-    if nearest_first:
-        _pair_nearest(reduced, u, col_of, row_of)
+    if reduce_rows:
+        _reduce_rows(reduced, u, v, col_of, row_of)
     path = np.full(n_cols, -1)  # the row each column is reached from
     shortest = np.empty(n_cols)
     row_seen = np.empty(n_rows, dtype=np.bool_)
@@ -129,23 +127,39 @@ def _columns(cost, nearest_first=False):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _pair_nearest(reduced, u, col_of, row_of):  # pragma: no cover - compiled
-    """Pair each row whose strictly least cost lies in a column that is no other row's least (see
-    `_columns`), its dual `u` at that cost."""
+def _reduce_rows(reduced, u, v, col_of, row_of):  # pragma: no cover - compiled
+    """Augmenting row reduction (Jonker and Volgenant 1987, "A shortest augmenting path algorithm
+    for dense and sparse linear assignment problems"): each row in turn takes its column of least
+    cost less the column's dual `v`, whose dual drops to the row's second least, so that the row
+    keeps it (tied, the row takes the second); a row it displaces goes on in turn, at most 4 R
+    placements in all. Every paired row's dual `u` is its least: an optimal start, with the
+    columns' duals at most 0 (and 0 where free), as the paths' search keeps them."""
     n_rows, n_cols = reduced.shape
-    nearest, claims = np.full(n_rows, -1), np.zeros(n_cols, dtype=np.int64)
-    for i in range(n_rows):
-        least, second, j_least = np.inf, np.inf, -1
+    queue = np.arange(n_rows)  # the rows to place, a ring: a row waits only while unpaired
+    head, waiting = 0, n_rows
+    for _ in range(4 * n_rows):
+        if not waiting:
+            break
+        i = queue[head % n_rows]
+        head, waiting = head + 1, waiting - 1
+        least, second, j_least, j_second = np.inf, np.inf, -1, -1
         for j in range(n_cols):
-            c = reduced[i, j]
+            c = reduced[i, j] - v[j]
             if c < least:
-                least, second, j_least = c, least, j
+                second, j_second, least, j_least = least, j_least, c, j
             elif c < second:
-                second = c
-        claims[j_least] += 1
-        if least < second:
-            nearest[i] = j_least
+                second, j_second = c, j
+        j = j_least
+        if least < second < np.inf:
+            v[j] -= second - least
+        elif row_of[j] >= 0 and j_second >= 0:
+            j = j_second
+        displaced = row_of[j]
+        if displaced >= 0:
+            col_of[displaced] = -1
+            queue[(head + waiting) % n_rows] = displaced
+            waiting += 1
+        col_of[i], row_of[j] = j, i
     for i in range(n_rows):
-        j = nearest[i]
-        if j >= 0 and claims[j] == 1:
-            col_of[i], row_of[j], u[i] = j, i, reduced[i, j]
+        if col_of[i] >= 0:
+            u[i] = reduced[i, col_of[i]] - v[col_of[i]]

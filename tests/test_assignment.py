@@ -52,3 +52,22 @@ def test_pairing_frames_skips_absent_points_and_leaves_unpaired_estimates_at_min
             want[rows] = valid[cols]
         assert slots[f].tolist() == want.tolist()
     assert (slots[:10] >= 0).sum() == 2 * 9 and (slots[5] == -1).all()
+
+
+def test_pairing_frames_is_scipys_where_estimates_crowd_the_same_points():
+    """Row reduction starts most rows paired; the pairs must still be the optimal ones."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n_estimates, n_points = rng.integers(1, 45), rng.integers(1, 50)
+        estimates = rng.normal(0, 300, (4, n_estimates, 3))
+        near = estimates[:, rng.integers(0, n_estimates, n_points)]  # points near a few estimates each
+        points = near + rng.normal(0, rng.choice([1.0, 30.0, 300.0]), near.shape)
+        points[rng.random(points.shape[:2]) < 0.1] = np.nan
+        slots = pair_frames(estimates, points)
+        for f in range(4):
+            valid = np.flatnonzero(~np.isnan(points[f, :, 0]))
+            want = np.full(n_estimates, -1)
+            if len(valid):
+                rows, cols = scipys(np.linalg.norm(estimates[f][:, None] - points[f][valid][None], axis=-1))
+                want[rows] = valid[cols]
+            assert slots[f].tolist() == want.tolist()
