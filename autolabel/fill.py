@@ -186,25 +186,34 @@ def ramp(length: int) -> np.ndarray:
     return (np.arange(length) + 1.0)[:, None] / (length + 1)
 
 
-def rigid_donors(points: np.ndarray, distances: Callable[[np.ndarray], np.ndarray] | None = None) -> np.ndarray:
+def rigid_donors(points: np.ndarray, moments: Callable[[np.ndarray], Moments] | None = None) -> np.ndarray:
     """For every marker, the others ranked as donors `[M, M-1]`: steady distance first, then near.
 
     The score is the spread of the distance plus 2 % of its mean, so that of two nearly
     rigid neighbours the closer one, which carries the marker more faithfully, comes first.
-    `distances`, if given, measures those of every frame's points `[F, M, M]` as numpy does
-    here (labelling passes the compiled `tracking.frame_distances`; this module loads no numba).
+    `moments`, if given, works out `distance_moments` as numpy does here (labelling passes the
+    compiled `tracking.distance_moments`; this module loads no numba).
     """
     sample = points[:: max(1, len(points) // 400)]
-    d = np.sqrt(squared_distances(sample, sample)) if distances is None else distances(sample)
-    seen = ~np.isnan(d)
-    together = seen.sum(axis=0)
-    d[~seen] = 0.0  # in place (the distances are this function's own): one [F, M, M] array fewer
+    together, total, squares = (moments or distance_moments)(sample)
     with np.errstate(invalid="ignore", divide="ignore"):  # pairs never seen together: ranked last
-        mean = d.sum(axis=0) / together
-        score = np.sqrt(np.maximum((d**2).sum(axis=0) / together - mean**2, 0.0)) + 0.02 * mean
+        mean = total / together
+        score = np.sqrt(np.maximum(squares / together - mean**2, 0.0)) + 0.02 * mean
     score[together == 0] = np.inf
     np.fill_diagonal(score, np.inf)
     return np.argsort(score, axis=1)[:, :-1]
+
+
+Moments = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def distance_moments(points: np.ndarray) -> Moments:
+    """For every two markers of frames `[F, M, 3]`, the frames that see both, and the sum and the
+    sum of squares of their distances there `[M, M]`, added frame by frame."""
+    d = np.sqrt(squared_distances(points, points))
+    seen = ~np.isnan(d)
+    d[~seen] = 0.0  # in place (the distances are this function's own): one [F, M, M] array fewer
+    return seen.sum(axis=0), d.sum(axis=0), (d**2).sum(axis=0)
 
 
 def squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:

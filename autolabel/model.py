@@ -327,7 +327,7 @@ class Labeller(TrainingParams):
                                                                  options.reach, options.reject_cost)
         del estimates
         step(0.6, "checking fragments")
-        ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers), tracking.frame_distances)
+        ranking = fill.rigid_donors(fragments.trajectories(labelling, n_markers), tracking.distance_moments)
         seeded = np.isin(np.arange(len(fragments.spans)), np.concatenate(seeds.alive(fragments, counts)))
         sure = (labelling.labels >= 0) & seeded
         labelling = _recheck(fragments, labelling, ranking, sure & (labelling.confidence < options.recheck_confidence),

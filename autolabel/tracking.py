@@ -660,6 +660,28 @@ def _frame_distances(points):  # pragma: no cover - compiled
     return out
 
 
+def distance_moments(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`fill.distance_moments`, compiled and to the bit, without its `[F, M, M]` distances."""
+    return _distance_moments(np.ascontiguousarray(points, dtype=np.float64))
+
+
+@njit(cache=True)
+def _distance_moments(points):  # pragma: no cover - compiled
+    n = points.shape[1]
+    together, total, squares = np.zeros((n, n), dtype=np.int64), np.zeros((n, n)), np.zeros((n, n))
+    for t in range(points.shape[0]):
+        for i in range(n):
+            for j in range(n):
+                x, y = points[t, i, 0] - points[t, j, 0], points[t, i, 1] - points[t, j, 1]
+                z = points[t, i, 2] - points[t, j, 2]
+                d = np.sqrt((x * x + y * y) + z * z)
+                if not np.isnan(d):
+                    together[i, j] += 1
+                    total[i, j] += d
+                    squares[i, j] += d * d
+    return together, total, squares
+
+
 def block_spans(span: np.ndarray, blocks: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """The first and the last frame of each block of fragments (see `overlapping_blocks`)."""
     if not blocks:

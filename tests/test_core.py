@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from autolabel import LabelOptions, Labeller, TrialError, geometry, read_trial, review, tracking
-from autolabel.fill import carried, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
+from autolabel.fill import carried, distance_moments, fill_gaps, natural_spline, rigid_donors, rigid_fill, spline_fill, spline_frames
 from autolabel.model import _recheck
 from autolabel.normalise import _spreads, detect_vertical, rotation
 from autolabel.simulate import score, simulate, simulate_capture
@@ -62,6 +62,16 @@ def test_medians_and_deviations_are_numpys_to_the_bit():
         deviation = np.nanmedian(np.abs(values - median), axis=0)
     ours = tracking.medians_and_deviations(values)
     assert np.array_equal(ours[0], median, equal_nan=True) and np.array_equal(ours[1], deviation, equal_nan=True)
+
+
+def test_the_compiled_distance_moments_are_numpys_to_the_bit():
+    rng = np.random.default_rng(0)
+    points = rng.normal(0, 300, (450, 40, 3))
+    points[rng.random((450, 40)) < 0.3] = np.nan
+    points[:, 5] = np.nan  # a marker never seen
+    ours, numpys = tracking.distance_moments(points), distance_moments(points)
+    assert all(np.array_equal(a, b) for a, b in zip(ours, numpys))
+    assert np.array_equal(rigid_donors(points, tracking.distance_moments), rigid_donors(points))
 
 
 def test_the_vertical_axis_spreads_are_numpys_nanstd_to_the_bit():
