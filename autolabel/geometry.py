@@ -814,17 +814,17 @@ def _exchanged(state: Labelled, block: np.ndarray, length: np.ndarray, measuring
     BAD per frame, or the network (`costs`) finds it twice as good and the affected fragments
     fit about as well. `own`: the fragments' misfits as labelled. Each new label must be
     plausible to the network (among the fragment's `allowed`). `length`: every fragment's."""
-    labels = state.labels[block].copy()
-    as_labelled = labels.tolist()
-    held = sorted(set(as_labelled))
+    labels = state.labels[block]
+    held = np.unique(labels)
     weights = length[block]
     frames = weights.sum()
     broken = weights @ own[block] > BAD * frames  # the block's labels break the distances
     network = weights @ costs[block, labels]
     # No exchange costs less than every fragment's cheapest held label (the weights are positive,
     # so the sum, added in the same order, is monotone in each cost): most blocks stop here.
-    if not broken and weights @ costs[block][:, held].min(axis=1) > network / 2:
+    if not broken and weights @ costs[block[:, None], held].min(axis=1) > network / 2:
         return None
+    as_labelled, held = labels.tolist(), held.tolist()  # (labels: a copy, as fancy indexing makes)
     slots, ok = [held.index(m) for m in as_labelled], [allowed[f] for f in block]
     exchanges = []  # the labels the block holds, exchanged among its fragments, each plausible
     for order in permutations(held):
