@@ -976,17 +976,22 @@ def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = Non
         return False
     frames = _spread(0, len(state.tracks))
 
-    def tallies() -> np.ndarray:  # running sums over the frames of each order's judged frames, then of those it holds in
+    def tallies() -> np.ndarray:  # per frame, each order's judged frames, then those it holds in
         gap = _order_gaps(state.tracks[frames], orders)
         judged = np.abs(np.nan_to_num(gap)) >= ORDERED / 2
-        return np.cumsum(np.vstack([np.zeros((1, 2 * len(orders)), dtype=np.int64),
-                                    np.hstack([judged, judged & (gap > 0)])]), axis=0)
+        return np.hstack([judged, judged & (gap > 0)])
 
-    running, swapped = tallies(), False
+    def running_sums() -> np.ndarray:
+        return np.cumsum(np.vstack([np.zeros((1, 2 * len(orders)), dtype=np.int64), counts]), axis=0)
+
+    counts, running, swapped = tallies(), None, False  # the running sums once a pair needs them
+    total = counts.sum(axis=0)
     for a, b in pairs:
         pair = np.array(of_pair[a, b])
-        if not _may_be_reversed(running[-1], pair, len(orders)):  # most pairs: their blocks need not be found
+        if not _may_be_reversed(total, pair, len(orders)):  # most pairs: their blocks need not be found
             continue
+        if running is None:
+            running = running_sums()
         blocks = overlapping_blocks(state.spans, np.flatnonzero((state.labels == a) | (state.labels == b)))
         starts, ends = block_spans(state.spans, blocks)
         firsts, lasts = np.searchsorted(frames, starts, side="left"), np.searchsorted(frames, ends, side="right")
@@ -995,7 +1000,8 @@ def _unreverse(state: Labelled, orders: np.ndarray, among: set[int] | None = Non
                                                                       pair, len(orders)))).size:
             k += hits[0]
             _relabel(state, blocks[k], np.where(state.labels[blocks[k]] == a, b, a))
-            running = tallies()
+            counts = tallies()
+            running, total = running_sums(), counts.sum(axis=0)
             k += 1
             swapped = True
     return swapped
@@ -1053,19 +1059,30 @@ def _unmirror(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, o
     the orders tell the wrong pair, and of the others the swap the network's `costs` mind least
     comes first); only pairs with a label `among` these, if given; whether any were swapped."""
     swapped, frames = False, _spread(0, len(state.tracks))
-    sampled = None  # the tracks at `frames` and their tetrahedra's volumes, until a swap changes them
     pairs = [p for p in _handed_pairs(tetrahedra) if among is None or not among.isdisjoint(p)]
+
+    def judged() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tracks at `frames`, their tetrahedra's volumes and, per tetrahedron, the frames
+        judged with the other handedness: a mirrored block needs (1 - FLIPPED) VOTES of them or
+        more in the tetrahedra holding both labels."""
+        tracks = state.tracks[frames]
+        volume = volumes(tracks, tetrahedra)
+        return tracks, volume, ((np.abs(np.nan_to_num(volume)) >= HANDED) & (np.sign(volume) != handedness)).sum(axis=0)
+
+    def may_be_mirrored(a: int, b: int) -> bool:  # most pairs are not: their blocks need not be found
+        return sampled[2][(tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)].sum() >= (1 - FLIPPED) * VOTES
+
+    sampled = judged() if pairs else None  # until a swap changes them
+    if not any(may_be_mirrored(a, b) for a, b in pairs):
+        return False  # nothing swaps, in whichever order the pairs come: most captures
     for a, b in _by_swap_cost(state, costs, pairs):
         if sampled is None:
-            sampled = state.tracks[frames], volumes(state.tracks[frames], tetrahedra)
-            # per tetrahedron, the frames judged with the other handedness: a mirrored block needs
-            # (1 - FLIPPED) VOTES of them or more in the tetrahedra holding both labels
-            turned = ((np.abs(np.nan_to_num(sampled[1])) >= HANDED) & (np.sign(sampled[1]) != handedness)).sum(axis=0)
-        if turned[(tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)].sum() < (1 - FLIPPED) * VOTES:
-            continue  # most pairs: their blocks need not be found
+            sampled = judged()
+        if not may_be_mirrored(a, b):
+            continue
         members = np.flatnonzero((state.labels == a) | (state.labels == b))
         for block in _mirrored(state, tetrahedra, handedness, a, b, overlapping_blocks(state.spans, members),
-                               frames, *sampled):
+                               frames, sampled[0], sampled[1]):
             if not _orders_hold(state, orders, a, b, block):
                 _relabel(state, block, np.where(state.labels[block] == a, b, a))
                 swapped, sampled = True, None
