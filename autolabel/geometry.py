@@ -468,7 +468,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     plausible = _plausible(costs, reject)
-    _follow_prior(state, geometry, costs, plausible)
+    open_chains = _follow_prior(state, geometry, costs, plausible)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     orders = geometry.orders if subject is None else subject.orders
@@ -493,6 +493,11 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     if shape_misfit(geometry, _sampled(state.tracks)) > BAD:
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
+    # A chain one marker along that nothing closed leaves two points the network had labelled
+    # with one label between them: running subject02's upper-arm plate as recorded, labelled right
+    # by the network, where its LUA3 took LUA2 for the whole trial and LUA1 and LUA3 stayed free.
+    for f, m in open_chains:
+        breaks[f] |= state.labels[f] == m
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
         state.move(int(f), -1)
     fitted = (state.labels >= 0) & (judged >= 2)  # where the geometry can judge, its fit is the confidence
@@ -626,14 +631,17 @@ def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, thre
     return label_confidence(possible, m, threshold)
 
 
-def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausible: list[np.ndarray]) -> None:
+def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
+                  plausible: list[np.ndarray]) -> list[tuple[int, int]]:
     """Move labels where the training subjects' distances, scaled to this subject, fit another
     fragment far better; the best move first, since one that fits well may free the label
     another needs. A labelled fragment moves only when its own label fits it poorly. A label
     whose holder the network (`costs`) finds clearly nearer (its cost lower by TIE, and by half)
     is taken from it but given to neither: network and prior disagree, and the distances are
     other subjects' (running subject02's upper-arm plate, 60-100 mm higher on the arm, fits them
-    one marker along)."""
+    one marker along). Returns the chains one marker along that no move closed: (fragment,
+    label) where a labelled fragment took the label from a holder that stays unlabelled, and
+    the label it gave up stays free over its frames."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
@@ -671,6 +679,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausi
 
     own, judged = state.own_misfits(labels, prior)
     long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
+    along = []  # (taker, label taken, label given up, holder it was taken from)
     for _ in range(len(geometry.partners)):
         moves = []
         for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))).tolist():
@@ -678,7 +687,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausi
                 now = own[g] if labels[g] >= 0 else BAD  # what g's present state costs
                 moves += [(now - fit + held, g, m, f) for m, fit, f, held in offer if m != labels[g] and fit < 0.5 * now]
         if not moves:
-            return
+            break
         _, g, m, f = max(moves)
         changed = needs[m] | (needs[labels[g]] if labels[g] >= 0 else set())
         if f >= 0:
@@ -687,6 +696,8 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausi
             disputed.add((g, m))
             changed = needs[m]
         else:
+            if f >= 0 and labels[g] >= 0:
+                along.append((g, m, int(labels[g]), f))
             state.move(g, m)
         # a move changes the misfits of the labels that depend on the two, over the two's frames only
         lo = min(span[g, 0], span[f, 0]) if f >= 0 else span[g, 0]
@@ -695,6 +706,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray, plausi
         offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(labels_of[x]))}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
+    return [(g, m) for g, m, given_up, f in along if labels[g] == m and labels[f] < 0 and state.free(g, given_up)]
 
 
 def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:

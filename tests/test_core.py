@@ -776,3 +776,39 @@ def test_a_marker_the_set_lacks_loses_the_label_it_took(data, data_set, patterns
                               geometry.learn([t.positions(markers) for t in others]), 0.8)
     assert decided.labels[n] == -1
     assert (np.delete(decided.labels, [m, n]) == np.delete(np.arange(n), m)).all()
+
+
+@pytest.fixture(scope="module")
+def subject02(data):
+    """Running subject02's Run_2 as its 40 shared markers, their names, and the geometry the
+    other four subjects' runs teach: its upper-arm plate sits turned, and fits their distances
+    one marker along."""
+    from autolabel.evaluation import read_dataset
+
+    groups = read_dataset(data / "hamner2013-running", ["Run_*.trc"])
+    test = next(t for t in groups["subject02"] if t.name.endswith("Run_2.trc"))
+    others = [t for s, group in groups.items() if s != "subject02" for t in group]
+    markers = [m for m in test.labels if m != "RTH2" and all(m in t.labels for t in others + [test])]
+    return (np.ascontiguousarray(test.marker_points(markers)), markers,
+            geometry.learn([t.positions(markers) for t in others]))
+
+
+def test_a_label_moved_one_marker_along_by_the_prior_is_left_out_where_no_move_closes_the_chain(subject02):
+    """The network labels subject02's upper-arm plate right, but finds the LUA3 point nearer to
+    LUA2's estimate than the LUA2 point is (the costs a model of the other subjects gave it as
+    recorded): the prior moves LUA2 to the LUA3 point and takes LUA1 from its point, disputed,
+    and nothing takes LUA3. The LUA3 point would hold LUA2 all trial: it is left out."""
+    points, markers, learned = subject02
+    n = len(markers)
+    lua1, lua2, lua3 = (markers.index(name) for name in ("LUA1", "LUA2", "LUA3"))
+    ids = np.broadcast_to(np.arange(n), points.shape[:2]).copy()
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    costs = np.ones((n, n))
+    costs[np.arange(n), np.arange(n)] = 0.05
+    costs[lua3, lua3], costs[lua3, lua2] = 0.033, 0.016
+    costs[lua2, lua2], costs[lua2, lua1], costs[lua1, lua1] = 0.111, 0.112, 0.035
+    decided = geometry.decide(fragments, tracking.Labelling(np.arange(n), np.ones(n)), costs, learned, 0.8)
+    assert decided.labels[lua3] != lua2
+    assert np.all((decided.labels == np.arange(n)) | (decided.labels == -1))
+    others = np.setdiff1d(np.arange(n), [lua1, lua2, lua3])
+    assert (decided.labels[others] == others).all()
