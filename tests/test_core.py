@@ -571,18 +571,22 @@ def test_the_prior_takes_no_label_from_a_point_the_network_finds_clearly_nearer(
     assert (np.delete(decided.labels, lua) == np.delete(np.arange(n), lua)).all()
 
 
-@pytest.fixture(scope="module")
-def subject03(data):
-    """Running subject03's Run_2 as its 40 shared markers `[F, M, 3]`, their names, and the
+def _held_out_run(data, subject: str) -> tuple[np.ndarray, list[str], geometry.Geometry]:
+    """Running `subject`'s Run_2 as its 40 shared markers `[F, M, 3]`, their names, and the
     geometry the other four subjects' runs teach."""
     from autolabel.evaluation import read_dataset
 
     groups = read_dataset(data / "hamner2013-running", ["Run_*.trc"])
-    test = next(t for t in groups["subject03"] if t.name.endswith("Run_2.trc"))
-    others = [t for s, group in groups.items() if s != "subject03" for t in group]
+    test = next(t for t in groups[subject] if t.name.endswith("Run_2.trc"))
+    others = [t for s, group in groups.items() if s != subject for t in group]
     markers = [m for m in test.labels if m != "RTH2" and all(m in t.labels for t in others + [test])]
     return (np.ascontiguousarray(test.marker_points(markers)), markers,
             geometry.learn([t.positions(markers) for t in others]))
+
+
+@pytest.fixture(scope="module")
+def subject03(data):
+    return _held_out_run(data, "subject03")
 
 
 def _with_ghost(points: np.ndarray, m: int, frames: slice, offset: float) -> tuple[np.ndarray, np.ndarray]:
@@ -780,17 +784,8 @@ def test_a_marker_the_set_lacks_loses_the_label_it_took(data, data_set, patterns
 
 @pytest.fixture(scope="module")
 def subject02(data):
-    """Running subject02's Run_2 as its 40 shared markers, their names, and the geometry the
-    other four subjects' runs teach: its upper-arm plate sits turned, and fits their distances
-    one marker along."""
-    from autolabel.evaluation import read_dataset
-
-    groups = read_dataset(data / "hamner2013-running", ["Run_*.trc"])
-    test = next(t for t in groups["subject02"] if t.name.endswith("Run_2.trc"))
-    others = [t for s, group in groups.items() if s != "subject02" for t in group]
-    markers = [m for m in test.labels if m != "RTH2" and all(m in t.labels for t in others + [test])]
-    return (np.ascontiguousarray(test.marker_points(markers)), markers,
-            geometry.learn([t.positions(markers) for t in others]))
+    """Its upper-arm plate sits turned, and fits the other subjects' distances one marker along."""
+    return _held_out_run(data, "subject02")
 
 
 def test_a_label_moved_one_marker_along_by_the_prior_is_left_out_where_no_move_closes_the_chain(subject02):
