@@ -262,7 +262,7 @@ class Labeller(TrainingParams):
         for _ in range(HEADING_CORRECTIONS):
             correction, paired = self._heading_correction(sample, rotation(vertical, heading))
             heading += correction
-        # the last correction's pairing, a tenth of a degree from the heading: the same points paired
+        # the last correction's pairing, under a heading a tenth of a degree or less from the final one
         size = geometry.relative_size(self.geometry_, paired)
         est = self._predict(points, rotation(vertical, heading), *(self.box_ * size), centre=centre)
         est += centre[:, None]  # in place: one capture-sized array fewer
