@@ -640,8 +640,10 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
     is taken from it but given to neither: network and prior disagree, and the distances are
     other subjects' (running subject02's upper-arm plate, 60-100 mm higher on the arm, fits them
     one marker along). Returns the chains one marker along that no move closed: (fragment,
-    label) where a labelled fragment took the label from a holder that stays unlabelled, and
-    the label it gave up stays free over its frames."""
+    label) where a labelled fragment took the label from a holder that stays unlabelled, the
+    label it gave up stays free over its frames, and the network does not find the label it
+    took clearly nearer than the one it gave up (as for a dispute: subject08's C7, labelled as
+    the acromion at a cost of 0.39 and taking C7 at 0.005, stands)."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
@@ -706,7 +708,8 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
         offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(labels_of[x]))}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
-    return [(g, m) for g, m, given_up, f in along if labels[g] == m and labels[f] < 0 and state.free(g, given_up)]
+    return [(g, m) for g, m, given_up, f in along if labels[g] == m and labels[f] < 0 and state.free(g, given_up)
+            and not costs[g, given_up] > max(costs[g, m] + TIE, 2 * costs[g, m])]
 
 
 def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:
