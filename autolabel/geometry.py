@@ -446,7 +446,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
     the set lacks, such as a medial marker left on, gives back the label it took), or to none
-    where the network finds their holder clearly nearer; two labels
+    where the network finds their holder clearly nearer (a move one marker along that no move
+    closes is left out at the end: `_follow_prior`); two labels
     that mirror a tetrahedron of known handedness, or that reverse the training `orders` of
     their distances to third markers, are swapped back; the labels of two or three
     mutual partners are exchanged among their fragments where that is clearly better; a label
