@@ -710,7 +710,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
     return [(g, m) for g, m, given_up, f in along if labels[g] == m and labels[f] < 0 and state.free(g, given_up)
-            and not costs[g, given_up] > max(costs[g, m] + TIE, 2 * costs[g, m])]
+            and costs[g, given_up] <= max(costs[g, m] + TIE, 2 * costs[g, m])]
 
 
 def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:
