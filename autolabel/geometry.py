@@ -453,8 +453,9 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     mutual partners are exchanged among their fragments where that is clearly better; a label
     that misfits, beside a persistent unlabelled point that fits it about as well or better, is
     left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose
-    label breaks them takes the one free label that fits, or none, and what that mirrors or
-    reverses is swapped back (at the end, a fragment shorter than MOVE_FRAMES breaks them where
+    label breaks them takes the one free label that fits, or none (an unlabelled one, a held label
+    whose holders take another of its tetrahedron's where that keeps the handedness), and what
+    that mirrors or reverses is swapped back (at the end, a fragment shorter than MOVE_FRAMES breaks them where
     it does not fit them). Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
@@ -924,7 +925,9 @@ def _relabel(state: Labelled, block: np.ndarray, labels: np.ndarray) -> None:
 def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.ndarray],
                         handed: tuple[np.ndarray, np.ndarray], orders: np.ndarray, costs: np.ndarray) -> Reference:
     """Twice: calibrate the pairs to this subject, then, longest first, leave out every label
-    that breaks them and give an unlabelled fragment the one free label that fits it; then swap
+    that breaks them and give an unlabelled fragment the one free label that fits it; then give
+    the unlabelled the labels whose holders can take another of a tetrahedron's, free, where both
+    fit and the tetrahedron keeps its handedness (`_handed_rivals`); then swap
     back the labels given that mirror the `handed` tetrahedra or reverse the `orders`
     (`_swap_back`): a free label that fits can (opencap subjectA's wrist in a squat: its radial
     styloid, freed of the forearm's label, took the ulnar one's, free while the ulnar styloid
@@ -943,8 +946,56 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
             if best is not None:
                 state.move(int(f), best)
                 given.add(best)
+    given |= _handed_rivals(state, handed, reference)
     _swap_back(state, handed, orders, costs, given)
     return calibrate(geometry, state.tracks)
+
+
+def _handed_rivals(state: Labelled, handed: tuple[np.ndarray, np.ndarray], reference: Reference) -> set[int]:
+    """Where an unlabelled fragment g of MOVE_FRAMES or more fits label a (misfit at most GOOD,
+    its holders left out) and a's holders over g's frames can all take b, a label of one of the
+    `handed` tetrahedra with a that is free over them, give g label a and its holders b where
+    that gives those tetrahedra their handedness (1 - FLIPPED / 2 of VOTES or more volumes) and
+    every holder fits b (at most TAKEN): two points that distances alone cannot tell apart, the
+    network's nearest labels for neither (opencap subjectA's wrist in a squat: its ulnar styloid
+    held the radial one's label, its radial styloid none). Returns the labels given."""
+    tetrahedra, handedness = handed
+    pairs = _handed_pairs(tetrahedra)
+    pairs += [(b, a) for a, b in pairs]
+    span = state.spans
+    given: set[int] = set()
+    for g in np.flatnonzero((state.labels < 0) & (span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES)).tolist():
+        frames = state.where(g)[0]
+        for a, b in pairs:
+            holders = np.unique(state.holder[frames, a])
+            holders = holders[holders >= 0]
+            if not len(holders) or any(not state.free(int(h), b) for h in holders):
+                continue
+            fit, n = state.misfit(g, a, reference, tuple(holders.tolist()))
+            if n < 2 or fit > GOOD:
+                continue
+            for h in holders.tolist():
+                state.move(h, b)
+            state.move(g, a)
+            if _handed_over(state, tetrahedra, handedness, a, b, frames) and all(
+                    (m := state.misfit(h, b, reference))[1] >= 2 and m[0] <= TAKEN for h in holders.tolist()):
+                given |= {a, b}
+                break
+            state.move(g, -1)
+            for h in holders.tolist():
+                state.move(h, a)
+    return given
+
+
+def _handed_over(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a: int, b: int,
+                 frames: np.ndarray) -> bool:
+    """Whether the tetrahedra holding labels a and b keep their handedness over `frames` as
+    labelled: 1 - FLIPPED / 2 of their volumes judged (HANDED or more), VOTES of them at least."""
+    both = (tetrahedra == a).any(axis=1) & (tetrahedra == b).any(axis=1)
+    volume = volumes(state.tracks[frames[:: max(1, len(frames) // CALIBRATION_FRAMES)]], tetrahedra[both])
+    judged = np.abs(np.nan_to_num(volume)) >= HANDED
+    agree = judged & (np.sign(volume) == handedness[both])
+    return judged.sum() >= VOTES and agree.sum() >= (1 - FLIPPED / 2) * judged.sum()
 
 
 def _best_label(state: Labelled, f: int, reference: Reference, candidates: np.ndarray) -> int | None:

@@ -692,6 +692,36 @@ def test_a_label_the_calibration_gives_is_swapped_back_where_it_mirrors_a_tetrah
     assert state.labels.tolist() == list(range(n)) + [radius, ulna]
 
 
+def test_a_point_that_no_free_label_fits_takes_its_rivals_label_where_the_rival_takes_the_one_free_that_keeps_a_hand(data):
+    """opencap subjectA's squatsAsym1 as a model of subjects B and C left it: from frame 1010 the
+    radial styloid's point holds no label, the network finding it nearest to the trunk's; from
+    1060 the ulnar styloid's point holds L_wrist_radius, and L_wrist_ulna is held by the ulnar
+    point's earlier fragment until then, so it is free over neither the radial point's frames nor
+    any label the network proposes. The radial point fits L_wrist_radius; given it, with
+    L_wrist_ulna to its holder, the forearm's tetrahedron keeps its handedness: both are right."""
+    from autolabel.evaluation import read_dataset
+
+    groups = read_dataset(data / "opencap-lab-activities", ["*.trc"])
+    test = next(t for t in groups["subjectA"] if t.name.endswith("squatsAsym1.trc"))
+    others = [t for s, group in groups.items() if s != "subjectA" for t in group]
+    markers = [m for m in test.labels if "HJC" not in m and all(m in t.labels for t in others + [test])]
+    learned = geometry.learn([t.positions(markers) for t in others])
+    points = np.ascontiguousarray(test.marker_points(markers))
+    n = len(markers)
+    radius, ulna, shoulder = (markers.index(m) for m in ("L_wrist_radius", "L_wrist_ulna", "L_Shoulder"))
+    ids = np.broadcast_to(np.arange(n), points.shape[:2]).copy()
+    ids[1010:, radius], ids[1060:, ulna] = n, n + 1  # the radial point's late fragment n, the ulnar one's n + 1
+    fragments = tracking.Fragments(points, ids, tracking.spans(ids))
+    state = geometry.Labelled(fragments, np.append(np.arange(n), [-1, radius]), n)
+    plausible = [np.array([f]) for f in range(n)] + [np.array([shoulder]), np.array([radius, ulna])]
+    costs = np.ones((n + 2, n))
+    costs[np.arange(n), np.arange(n)] = 0.05
+    costs[n, shoulder], costs[n + 1, [radius, ulna]] = 0.4, (0.55, 0.65)
+    geometry._follow_calibration(state, learned, plausible, (learned.tetrahedra, learned.handedness), learned.orders,
+                                 costs)
+    assert state.labels.tolist() == list(range(n)) + [radius, ulna]
+
+
 @pytest.mark.parametrize("overlap, taken", [(4, True), (geometry.TAKE_OVER + 3, False)])
 def test_a_marker_seen_again_beside_the_ghost_its_old_fragment_took_on_takes_its_label(subject03, overlap, taken):
     """RLEL's fragment runs on `overlap` frames past the marker's new one with a ghost 40 mm off
