@@ -10,10 +10,11 @@ Two labels are reported as swapped over the frames in which exchanging them mend
 of both to their partners: a whole-trial swap shows as the trial's distances matching the other
 label's in the subject's other trials, a swap over part of a trial as distance breaks that the
 exchange mends. Swaps found are undone in the references and every trial is audited again. Then, subject by
-subject, a cluster labelled as its own mirror image (a plate's front and back, whose distances
-are nearly the same either way) shows as tetrahedra of rigid markers whose handedness is the
-opposite of the subject's other trials: a plate cannot turn into its mirror image. The labels
-are reported swapped in the pairs that restore the handedness and keep the distances.
+subject, a cluster labelled as its own mirror image (a plate's front and back, or two wrist
+markers, whose distances are nearly the same either way) shows as tetrahedra of rigid markers
+whose handedness is the opposite of the subject's other trials, over the whole trial or over a
+run of its frames: a plate cannot turn into its mirror image. The labels are reported swapped
+in the pairs that restore the handedness and keep the distances.
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ from typing import TypedDict
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.geometry import CLIP, SAMPLE, Geometry, Reference, learn, partnered, segments, volumes
+from autolabel.geometry import CLIP, HANDED, SAMPLE, Geometry, Reference, learn, partnered, segments, volumes
 from autolabel.intervals import runs
 from autolabel.trial import Trial
 
@@ -49,7 +50,7 @@ SAME_SUBJECT = 3.0  # mm added to the within-trial spread when the subject's oth
 MIRROR_VOLUME = 0.02  # a tetrahedron's handedness counts where its median normalised volume is at least this
 # (a thigh plate with its knee marker: 0.03-0.07 on opencap subjectA)
 MIRROR_AGREED = 0.75  # ... and at least this share of the subject's other trials that count (three or more) agree on it
-MIRROR_DISTANCE = 5.0  # mm: the swapped labels keep the subject's distances, each pair's median within this
+MIRROR_DISTANCE = 5.0  # mm: the swapped labels keep the subject's distances, each pair's median within this of as labelled
 
 
 class Finding(TypedDict):
@@ -109,17 +110,18 @@ def audit(trials: list[Trial]) -> list[Finding]:
                 for i, trial in enumerate(trials) for swap in found[i]]
     corrected = [_exchange(p, swaps) for p, swaps in zip(points, found)]
     for i, pairs in enumerate(_mirrors(corrected, subjects, geometry)):
-        for a, b, evidence in pairs:
-            findings.append(Finding(trial=trials[i].name, labels=[markers[a], markers[b]], start=0,
-                                    stop=len(points[i]), evidence=evidence))
+        for a, b, start, stop, evidence in pairs:
+            findings.append(Finding(trial=trials[i].name, labels=[markers[a], markers[b]], start=start,
+                                    stop=stop, evidence=evidence))
     return findings
 
 
-def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) -> list[list[tuple[int, int, str]]]:
-    """Per trial, the label pairs (a, b, evidence) of clusters labelled as their mirror image:
-    the swaps, within the markers of the tetrahedra whose handedness is the opposite of the
-    subject's other trials, that give every tetrahedron among those markers the handedness of
-    the others and keep the distances of the rigid pairs among them (`MIRROR_DISTANCE`)."""
+def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) -> list[list[tuple[int, int, int, int, str]]]:
+    """Per trial, the label pairs (a, b, start, stop, evidence) of clusters labelled as their
+    mirror image, in the whole trial or in runs of frames (`_mirrored_runs`): the swaps, within
+    the markers of the tetrahedra whose handedness is the opposite of the subject's other
+    trials, that give every tetrahedron among those markers the handedness of the others and
+    keep the distances of the rigid pairs among them (`MIRROR_DISTANCE`)."""
     rigid = partnered(geometry.partners)
     mutual = rigid & rigid.T
     tetrahedra = np.array(sorted({q for group in segments(geometry.partners) for q in combinations(sorted(group), 4)}),
@@ -128,8 +130,7 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
         warnings.simplefilter("ignore", RuntimeWarning)  # markers a trial lacks
         handedness = np.array([np.nanmedian(volumes(p[:: max(1, len(p) // SAMPLE)], tetrahedra), axis=0)
                                for p in points]).reshape(len(points), len(tetrahedra))
-        distances = [np.nanmedian(np.linalg.norm(p[:: max(1, len(p) // SAMPLE), :, None]
-                                                 - p[:: max(1, len(p) // SAMPLE), None], axis=-1), axis=0) for p in points]
+    distances = [_typical_distances(p) for p in points]
     clear = np.abs(np.nan_to_num(handedness)) >= MIRROR_VOLUME
     sign = np.sign(np.nan_to_num(handedness)) * clear
     out: list[list[tuple[int, int, str]]] = []
@@ -140,28 +141,77 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
         agreed = (counted >= 3) & (majority >= MIRROR_AGREED * counted)
         expected = np.sign(votes) * agreed
         odd = agreed & clear[i] & (sign[i] == -expected)
-        found: list[tuple[int, int, str]] = []
-        if odd.any():
-            near = np.isin(tetrahedra, tetrahedra[odd].ravel()).sum(axis=1) >= 3  # and those sharing a face with them
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # pairs that the other trials lack
+            typical = np.nanmedian([distances[j] for j in others], axis=0) if others else None
+        found: list[tuple[int, int, int, int, str]] = []
+        stretches = [(0, len(points[i]), odd, "")] if odd.any() else []
+        stretches += _mirrored_runs(points[i], tetrahedra, np.where(odd, 0, expected))
+        for start, stop, flipped, where in stretches:
+            near = np.isin(tetrahedra, tetrahedra[flipped].ravel()).sum(axis=1) >= 3  # and those sharing a face with them
             cluster = sorted(set(tetrahedra[near].ravel().tolist()))
-            typical = np.nanmedian([distances[j] for j in others], axis=0)
-            swaps = _mirror_swaps(points[i], cluster, tetrahedra, expected, mutual, typical)
-            evidence = (f"the handedness of {int(odd.sum())} tetrahedra of rigid markers is the opposite of subject "
-                        f"{subject}'s other trials (a plate cannot turn into its mirror image); swapped, it agrees "
-                        f"and the distances keep within {MIRROR_DISTANCE:.0f} mm of those trials'")
-            found = [(a, b, evidence) for a, b in swaps]
+            if where:  # part of a trial: its distances and clear handedness as in the rest of the trial
+                rest = np.delete(points[i], np.arange(start, stop), axis=0)
+                swaps = _mirror_swaps(points[i][start:stop], cluster, tetrahedra, expected, mutual,
+                                      _typical_distances(rest), HANDED)
+            else:
+                swaps = _mirror_swaps(points[i], cluster, tetrahedra, expected, mutual, typical)
+            evidence = (f"{where}the handedness of {int(flipped.sum())} tetrahedra of rigid markers is the opposite of "
+                        f"subject {subject}'s other trials (a plate cannot turn into its mirror image); swapped, it "
+                        f"agrees and no rigid distance moves more than {MIRROR_DISTANCE:.0f} mm farther from "
+                        f"{'the rest of the trial' if where else 'those trials'}'")
+            found += [(a, b, start, stop, evidence) for a, b in swaps
+                      if not any(f[:2] == (a, b) and f[2] < stop and start < f[3] for f in found)]
         out.append(found)
     return out
 
 
+def _mirrored_runs(points: np.ndarray, tetrahedra: np.ndarray, expected: np.ndarray) -> list[tuple[int, int, np.ndarray, str]]:
+    """Runs of MIN_FRAMES frames or more (start, stop, the tetrahedra flipped `[T]`, in words) in
+    which tetrahedra of an `expected` handedness (+1 or -1; 0: none) have the other, frame by
+    frame, where their normalised volume is at least `geometry.HANDED`: two labels swapped over
+    part of a trial (opencap subjectA's radial and ulnar styloids, in a third of a drop jump).
+    Frames that judge neither way (a marker missing, a thin volume) do not break a run."""
+    judged = np.flatnonzero(expected != 0)
+    if not len(judged):
+        return []
+    volume = volumes(points, tetrahedra[judged])
+    clear = np.abs(np.nan_to_num(volume)) >= HANDED
+    vote = np.where(clear, np.where(np.sign(volume) == expected[judged], 1, -1), 0)  # [F, T]: +1 agrees, -1 flipped
+    out = []
+    for k, t in enumerate(judged):
+        frames = np.flatnonzero(vote[:, k])
+        for start, stop in zip(*runs(vote[frames, k] < 0)):  # runs among the frames that judge
+            first, last = frames[start], frames[stop - 1] + 1
+            if stop - start >= MIN_FRAMES and (first > 0 or last < len(points)):
+                flipped = np.zeros(len(tetrahedra), dtype=bool)
+                flipped[t] = True
+                out.append((int(first), int(last), flipped, f"in frames {first}-{last - 1}, "))
+    return out
+
+
 def _mirror_swaps(points: np.ndarray, cluster: list[int], tetrahedra: np.ndarray, expected: np.ndarray,
-                  mutual: np.ndarray, typical: np.ndarray) -> list[tuple[int, int]]:
+                  mutual: np.ndarray, typical: np.ndarray, thin: float = 0.0) -> list[tuple[int, int]]:
     """The fewest disjoint swaps among the `cluster`'s labels after which every tetrahedron of
-    its markers has the `expected` handedness (where known) and every rigid pair among them
-    keeps the `typical` distance within MIRROR_DISTANCE; none if no such swaps exist."""
+    its markers has the `expected` handedness (where known; those whose median normalised volume
+    is under `thin` are not judged) and no rigid pair among them lies more than MIRROR_DISTANCE
+    farther from its `typical` distance than as labelled (a mirror image keeps the distances);
+    none if no such swaps exist."""
     inside = np.isin(tetrahedra, cluster).all(axis=1) & (expected != 0)
     pairs = [(a, b) for a, b in combinations(cluster, 2)]
     sample = points[:: max(1, len(points) // SAMPLE)]
+    rigid = mutual[np.ix_(cluster, cluster)]
+
+    def judge(order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tetrahedra's median volumes and the rigid pairs' distance from `typical`, labels in `order`."""
+        swapped = sample[:, order]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            volume = np.nanmedian(volumes(swapped, tetrahedra[inside]), axis=0)
+            d = np.nanmedian(np.linalg.norm(swapped[:, cluster, None] - swapped[:, None, cluster], axis=-1), axis=0)
+        return volume, np.abs(d - typical[np.ix_(cluster, cluster)])[rigid]
+
+    allowed = np.nan_to_num(judge(np.arange(points.shape[1]))[1]) + MIRROR_DISTANCE
     for n in range(1, len(cluster) // 2 + 1):
         for swaps in combinations(pairs, n):
             if len({m for pair in swaps for m in pair}) < 2 * n:
@@ -169,14 +219,9 @@ def _mirror_swaps(points: np.ndarray, cluster: list[int], tetrahedra: np.ndarray
             order = np.arange(points.shape[1])
             for a, b in swaps:
                 order[a], order[b] = b, a
-            swapped = sample[:, order]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                hand = np.sign(np.nanmedian(volumes(swapped, tetrahedra[inside]), axis=0))
-                d = np.nanmedian(np.linalg.norm(swapped[:, cluster, None] - swapped[:, None, cluster], axis=-1), axis=0)
-            rigid = mutual[np.ix_(cluster, cluster)]
-            off = np.abs(d - typical[np.ix_(cluster, cluster)])[rigid]
-            if (hand == expected[inside]).all() and np.nanmax(off, initial=0.0) <= MIRROR_DISTANCE:
+            volume, off = judge(order)
+            judged = ~(np.abs(volume) < thin)  # NaN, a marker missing, is judged: and fails
+            if (np.sign(volume) == expected[inside])[judged].all() and not (off > allowed).any():
                 return [(int(a), int(b)) for a, b in swaps]
     return []
 
@@ -209,6 +254,14 @@ def _distances(points: np.ndarray, partners: np.ndarray) -> np.ndarray:
     d = np.linalg.norm(points[:, :, None] - points[:, np.maximum(partners, 0)], axis=-1)
     d[:, partners < 0] = np.nan
     return d
+
+
+def _typical_distances(points: np.ndarray) -> np.ndarray:
+    """The median distance between every two markers `[M, M]` over SAMPLE frames of `points`."""
+    sample = points[:: max(1, len(points) // SAMPLE)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # markers the trial lacks
+        return np.nanmedian(np.linalg.norm(sample[:, :, None] - sample[:, None], axis=-1), axis=0)
 
 
 def _median_distances(points: np.ndarray, partners: np.ndarray) -> np.ndarray:

@@ -71,6 +71,21 @@ def test_a_plate_labelled_as_its_mirror_image_is_found(data):
     assert audit([corrected(t, findings) for t in [copy, *trials]]) == []  # r_thigh3/r_thigh5 swapped in walkingTO1, 2, 4
 
 
+def test_two_markers_swapped_over_part_of_a_trial_that_their_distances_cannot_tell_are_found_by_handedness(data):
+    """A copy of opencap subjectA's walking2 with its wrist's radial and ulnar styloids swapped
+    over frames 30-90: their distances to the elbow and forearm markers differ by 1-2 mm (the
+    distance audit does not judge them), but the forearm's tetrahedron turns into its mirror
+    image there, which no movement does. (DJAsym2 and STSweakLegs1 of the same subject carry
+    such swaps as labelled.)"""
+    folder = data / "opencap-lab-activities" / "subjectA"
+    trials = [dataclasses.replace(read_trial(path), subject="subjectA") for path in sorted(folder.glob("walking*.trc"))]
+    plain = next(t for t in trials if t.name.endswith("walking2.trc"))
+    copy = swapped(plain, "R_wrist_radius", "R_wrist_ulna", 30, 90, "swapped.trc")
+    found = [(f["trial"], sorted(f["labels"]), f["start"], f["stop"]) for f in audit([copy, *trials])
+             if f["trial"] == "swapped.trc"]
+    assert found == [("swapped.trc", ["R_wrist_radius", "R_wrist_ulna"], 30, 90)]
+
+
 def test_the_command_prints_the_findings_per_trial_and_exits_0(data, walking, tmp_path):
     folder = data / "schreiber2019-walking"
     copy = tmp_path / "2014001" / "swapped.c3d"
