@@ -28,7 +28,7 @@ from typing import TypedDict
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.geometry import CLIP, HANDED, SAMPLE, Geometry, Reference, learn, partnered, segments, volumes
+from autolabel.geometry import CLIP, HANDED, HANDED_FRAMES, SAMPLE, Geometry, Reference, learn, partnered, segments, volumes
 from autolabel.intervals import runs
 from autolabel.trial import Trial
 
@@ -126,13 +126,17 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
     mutual = rigid & rigid.T
     tetrahedra = np.array(sorted({q for group in segments(geometry.partners) for q in combinations(sorted(group), 4)}),
                           dtype=np.int64).reshape(-1, 4)  # every four mutual partners lie in one segment
+    sampled = [volumes(p[:: max(1, len(p) // SAMPLE)], tetrahedra).reshape(-1, len(tetrahedra)) for p in points]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # markers a trial lacks
-        handedness = np.array([np.nanmedian(volumes(p[:: max(1, len(p) // SAMPLE)], tetrahedra), axis=0)
-                               for p in points]).reshape(len(points), len(tetrahedra))
+        handedness = np.array([np.nanmedian(v, axis=0) for v in sampled]).reshape(len(points), len(tetrahedra))
     distances = [_typical_distances(p) for p in points]
     clear = np.abs(np.nan_to_num(handedness)) >= MIRROR_VOLUME
     sign = np.sign(np.nan_to_num(handedness)) * clear
+    # frame by frame, a tetrahedron keeps its trial's handedness clearly (geometry.HANDED) in all
+    # but HANDED_FRAMES of the frames that see it: a forearm's elbow and wrist markers, not a trunk's
+    steady = np.array([((np.abs(np.nan_to_num(v)) >= HANDED) & (np.sign(v) == s)).sum(axis=0)
+                       >= (1 - HANDED_FRAMES) * (~np.isnan(v)).sum(axis=0) for v, s in zip(sampled, sign)])
     out: list[list[tuple[int, int, str]]] = []
     for i, subject in enumerate(subjects):
         others = [j for j in range(len(points)) if j != i and subjects[j] == subject]
@@ -141,12 +145,13 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
         agreed = (counted >= 3) & (majority >= MIRROR_AGREED * counted)
         expected = np.sign(votes) * agreed
         odd = agreed & clear[i] & (sign[i] == -expected)
+        framewise = agreed & ((steady[others] & (sign[others] == expected)).sum(axis=0) >= MIRROR_AGREED * counted)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # pairs that the other trials lack
             typical = np.nanmedian([distances[j] for j in others], axis=0) if others else None
         found: list[tuple[int, int, int, int, str]] = []
         stretches = [(0, len(points[i]), odd, "")] if odd.any() else []
-        stretches += _mirrored_runs(points[i], tetrahedra, np.where(odd, 0, expected))
+        stretches += _mirrored_runs(points[i], tetrahedra, np.where(framewise & ~odd, expected, 0))
         for start, stop, flipped, where in stretches:
             near = np.isin(tetrahedra, tetrahedra[flipped].ravel()).sum(axis=1) >= 3  # and those sharing a face with them
             cluster = sorted(set(tetrahedra[near].ravel().tolist()))
