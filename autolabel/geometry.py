@@ -446,8 +446,9 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
 
     Labels pass to the fragments that the training subjects' distances fit far better (a marker
     the set lacks, such as a medial marker left on, gives back the label it took), or to none
-    where the network finds their holder clearly nearer (a move one marker along that no move
-    closes is left out at the end: `_follow_prior`); two labels
+    where the network finds their holder clearly nearer (what the prior cannot carry through, a
+    move one marker along that no move closes or a label taken in a dispute whose rival kept its
+    own, goes back as the network had it: `_follow_prior`); two labels
     that mirror a tetrahedron of known handedness, or that reverse the training `orders` of
     their distances to third markers, are swapped back; the labels of two or three
     mutual partners are exchanged among their fragments where that is clearly better; a label
@@ -470,7 +471,7 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     """
     state = Labelled(fragments, labelling.labels, geometry.partners.shape[0])
     plausible = _plausible(costs, reject)
-    open_chains = _follow_prior(state, geometry, costs, plausible)
+    _follow_prior(state, geometry, costs, plausible)
     handed = (geometry.tetrahedra, geometry.handedness) if subject is None else (subject.tetrahedra,
                                                                                subject.handedness)
     orders = geometry.orders if subject is None else subject.orders
@@ -495,11 +496,6 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     if shape_misfit(geometry, _sampled(state.tracks)) > BAD:
         by_prior, judged_by_prior = state.own_misfits(state.labels, _scaled_prior(state, geometry))
         breaks |= (state.labels >= 0) & (judged < 2) & (judged_by_prior >= 2) & (by_prior > BAD)
-    # A chain one marker along that nothing closed leaves two points the network had labelled
-    # with one label between them: running subject02's upper-arm plate as recorded, labelled right
-    # by the network, where its LUA3 took LUA2 for the whole trial and LUA1 and LUA3 stayed free.
-    for f, m in open_chains:
-        breaks[f] |= state.labels[f] == m
     for f in np.flatnonzero(breaks):  # it breaks the calibrated geometry still: better missing than wrong
         state.move(int(f), -1)
     fitted = (state.labels >= 0) & (judged >= 2)  # where the geometry can judge, its fit is the confidence
@@ -634,18 +630,20 @@ def _margin(state: Labelled, f: int, row: np.ndarray, reference: Reference, thre
 
 
 def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
-                  plausible: list[np.ndarray]) -> list[tuple[int, int]]:
+                  plausible: list[np.ndarray]) -> None:
     """Move labels where the training subjects' distances, scaled to this subject, fit another
     fragment far better; the best move first, since one that fits well may free the label
     another needs. A labelled fragment moves only when its own label fits it poorly. A label
     whose holder the network (`costs`) finds clearly nearer (its cost lower by TIE, and by half)
     is taken from it but given to neither: network and prior disagree, and the distances are
     other subjects' (running subject02's upper-arm plate, 60-100 mm higher on the arm, fits them
-    one marker along). Returns the chains one marker along that no move closed: (fragment,
-    label) where a labelled fragment took the label from a holder that stays unlabelled, the
-    label it gave up stays free over its frames, and the network does not find the label it
-    took clearly nearer than the one it gave up (as for a dispute: subject08's C7, labelled as
-    the acromion at a cost of 0.39 and taking C7 at 0.005, stands)."""
+    one marker along). At the end, what the prior could not carry through goes back as the
+    network had it: a chain one marker along that no move closed (a labelled fragment took the
+    label of a holder that stays unlabelled, and the label it gave up stays free over its frames),
+    unless the network finds the label taken clearly nearer than the one given up (as for a
+    dispute: subject08's C7, labelled as the acromion at a cost of 0.39 and taking C7 at 0.005,
+    stands); then a label taken in a dispute, where its holder stays unlabelled and the fragment
+    it was offered to kept a label of its own."""
     labels, span = state.labels, state.spans
     prior = _scaled_prior(state, geometry)
     offers: dict[int, list[tuple[int, float, int, float]]] = {}  # per fragment, until a move changes them
@@ -684,6 +682,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
     own, judged = state.own_misfits(labels, prior)
     long = span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES
     along = []  # (taker, label taken, label given up, holder it was taken from)
+    taken = []  # (fragment offered the label, label, holder it was taken from and given to neither)
     for _ in range(len(geometry.partners)):
         moves = []
         for g in np.flatnonzero(long & ((labels < 0) | ((judged >= 2) & (own > GOOD)))).tolist():
@@ -698,6 +697,7 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
             state.move(f, -1)
         if f >= 0 and costs[g, m] > max(costs[f, m] + TIE, 2 * costs[f, m]):  # better missing than wrong
             disputed.add((g, m))
+            taken.append((g, m, f))
             changed = needs[m]
         else:
             if f >= 0 and labels[g] >= 0:
@@ -710,8 +710,15 @@ def _follow_prior(state: Labelled, geometry: Geometry, costs: np.ndarray,
         offers = {x: offer for x, offer in offers.items() if not (near[x] and not changed.isdisjoint(labels_of[x]))}
         for x in np.flatnonzero(near & np.isin(labels, list(changed))):
             own[x], judged[x] = state.misfit(int(x), int(labels[x]), prior)
-    return [(g, m) for g, m, given_up, f in along if labels[g] == m and labels[f] < 0 and state.free(g, given_up)
-            and costs[g, given_up] <= max(costs[g, m] + TIE, 2 * costs[g, m])]
+    for g, m, given_up, f in along:
+        if (labels[g] == m and labels[f] < 0 and state.free(g, given_up)
+                and costs[g, given_up] <= max(costs[g, m] + TIE, 2 * costs[g, m])):
+            state.move(g, given_up)
+            if state.free(f, m):
+                state.move(f, m)
+    for g, m, f in taken:
+        if labels[f] < 0 and labels[g] >= 0 and labels[g] != m and state.free(f, m):
+            state.move(f, m)
 
 
 def relative_size(geometry: Geometry, tracks: np.ndarray) -> float:

@@ -818,11 +818,12 @@ def subject02(data):
     return _held_out_run(data, "subject02")
 
 
-def test_a_label_moved_one_marker_along_by_the_prior_is_left_out_where_no_move_closes_the_chain(subject02):
+def test_labels_the_prior_moves_one_marker_along_go_back_where_no_move_closes_the_chain(subject02):
     """The network labels subject02's upper-arm plate right, but finds the LUA3 point nearer to
     LUA2's estimate than the LUA2 point is (the costs a model of the other subjects gave it as
-    recorded): the prior moves LUA2 to the LUA3 point and takes LUA1 from its point, disputed,
-    and nothing takes LUA3. The LUA3 point would hold LUA2 all trial: it is left out."""
+    recorded): the prior, whose distances fit the plate one marker along, moves LUA2 to the LUA3
+    point and takes LUA1 from its point, disputed, and nothing takes LUA3. The chain and the
+    dispute go back as the network had them."""
     points, markers, learned = subject02
     n = len(markers)
     lua1, lua2, lua3 = (markers.index(name) for name in ("LUA1", "LUA2", "LUA3"))
@@ -832,8 +833,9 @@ def test_a_label_moved_one_marker_along_by_the_prior_is_left_out_where_no_move_c
     costs[np.arange(n), np.arange(n)] = 0.05
     costs[lua3, lua3], costs[lua3, lua2] = 0.033, 0.016
     costs[lua2, lua2], costs[lua2, lua1], costs[lua1, lua1] = 0.111, 0.112, 0.035
+    state = geometry.Labelled(fragments, np.arange(n), n)
+    plausible = geometry._plausible(costs, 0.8)
+    geometry._follow_prior(state, learned, costs, plausible)
+    assert state.labels.tolist() == list(range(n))
     decided = geometry.decide(fragments, tracking.Labelling(np.arange(n), np.ones(n)), costs, learned, 0.8)
-    assert decided.labels[lua3] != lua2
-    assert np.all((decided.labels == np.arange(n)) | (decided.labels == -1))
-    others = np.setdiff1d(np.arange(n), [lua1, lua2, lua3])
-    assert (decided.labels[others] == others).all()
+    assert decided.labels.tolist() == list(range(n))
