@@ -28,7 +28,8 @@ from typing import TypedDict
 import numpy as np
 from autolabel.jit import njit
 
-from autolabel.geometry import CLIP, HANDED, HANDED_FRAMES, SAMPLE, Geometry, Reference, learn, partnered, segments, volumes
+from autolabel.geometry import (CLIP, HANDED, HANDED_FRAMES, SAMPLE, Geometry, Reference, learn, partnered, segments,
+                                volumes)
 from autolabel.intervals import runs
 from autolabel.trial import Trial
 
@@ -50,7 +51,7 @@ SAME_SUBJECT = 3.0  # mm added to the within-trial spread when the subject's oth
 MIRROR_VOLUME = 0.02  # a tetrahedron's handedness counts where its median normalised volume is at least this
 # (a thigh plate with its knee marker: 0.03-0.07 on opencap subjectA)
 MIRROR_AGREED = 0.75  # ... and at least this share of the subject's other trials that count (three or more) agree on it
-MIRROR_DISTANCE = 5.0  # mm: the swapped labels keep the subject's distances, each pair's median within this of as labelled
+MIRROR_DISTANCE = 5.0  # mm: the swapped labels keep the distances, each pair's median within this of as labelled
 
 
 class Finding(TypedDict):
@@ -116,7 +117,10 @@ def audit(trials: list[Trial]) -> list[Finding]:
     return findings
 
 
-def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) -> list[list[tuple[int, int, int, int, str]]]:
+Mirrored = tuple[int, int, int, int, str]  # labels a and b swapped from frame start to stop, and why
+
+
+def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) -> list[list[Mirrored]]:
     """Per trial, the label pairs (a, b, start, stop, evidence) of clusters labelled as their
     mirror image, in the whole trial or in runs of frames (`_mirrored_runs`): the swaps, within
     the markers of the tetrahedra whose handedness is the opposite of the subject's other
@@ -137,7 +141,7 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
     # but HANDED_FRAMES of the frames that see it: a forearm's elbow and wrist markers, not a trunk's
     steady = np.array([((np.abs(np.nan_to_num(v)) >= HANDED) & (np.sign(v) == s)).sum(axis=0)
                        >= (1 - HANDED_FRAMES) * (~np.isnan(v)).sum(axis=0) for v, s in zip(sampled, sign)])
-    out: list[list[tuple[int, int, str]]] = []
+    out: list[list[Mirrored]] = []
     for i, subject in enumerate(subjects):
         others = [j for j in range(len(points)) if j != i and subjects[j] == subject]
         counted, votes = clear[others].sum(axis=0), sign[others].sum(axis=0)
@@ -145,11 +149,12 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
         agreed = (counted >= 3) & (majority >= MIRROR_AGREED * counted)
         expected = np.sign(votes) * agreed
         odd = agreed & clear[i] & (sign[i] == -expected)
-        framewise = agreed & ((steady[others] & (sign[others] == expected)).sum(axis=0) >= MIRROR_AGREED * counted)
+        steady_agreed = (steady[others] & (sign[others] == expected)).sum(axis=0)
+        framewise = agreed & (steady_agreed >= MIRROR_AGREED * counted)  # judged frame by frame too
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # pairs that the other trials lack
             typical = np.nanmedian([distances[j] for j in others], axis=0) if others else None
-        found: list[tuple[int, int, int, int, str]] = []
+        found: list[Mirrored] = []
         stretches = [(0, len(points[i]), odd, "")] if odd.any() else []
         stretches += _mirrored_runs(points[i], tetrahedra, np.where(framewise & ~odd, expected, 0))
         for start, stop, flipped, where in stretches:
@@ -171,7 +176,8 @@ def _mirrors(points: list[np.ndarray], subjects: list[str], geometry: Geometry) 
     return out
 
 
-def _mirrored_runs(points: np.ndarray, tetrahedra: np.ndarray, expected: np.ndarray) -> list[tuple[int, int, np.ndarray, str]]:
+def _mirrored_runs(points: np.ndarray, tetrahedra: np.ndarray,
+                   expected: np.ndarray) -> list[tuple[int, int, np.ndarray, str]]:
     """Runs of MIN_FRAMES frames or more (start, stop, the tetrahedra flipped `[T]`, in words) in
     which tetrahedra of an `expected` handedness (+1 or -1; 0: none) have the other, frame by
     frame, where their normalised volume is at least `geometry.HANDED`: two labels swapped over
