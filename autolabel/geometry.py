@@ -959,39 +959,52 @@ def _follow_calibration(state: Labelled, geometry: Geometry, plausible: list[np.
 
 
 def _handed_rivals(state: Labelled, handed: tuple[np.ndarray, np.ndarray], reference: Reference) -> set[int]:
-    """Where an unlabelled fragment g of MOVE_FRAMES or more fits label a (misfit at most GOOD,
-    its holders left out) and a's holders over g's frames can all take b, a label of one of the
-    `handed` tetrahedra with a that is free over them, give g label a and its holders b where
-    that gives those tetrahedra their handedness (1 - FLIPPED / 2 of VOTES or more volumes) and
-    every holder fits b (at most TAKEN): two points that distances alone cannot tell apart, the
-    network's nearest labels for neither (opencap subjectA's wrist in a squat: its ulnar styloid
-    held the radial one's label, its radial styloid none). Returns the labels given."""
+    """Where an unlabelled fragment g of MOVE_FRAMES or more fits label a (misfit at most GOOD)
+    and a's holders over g's frames can all take b, a label of one of the `handed` tetrahedra
+    with a that is free over them, give g label a and its holders b where that gives those
+    tetrahedra their handedness (1 - FLIPPED / 2 of VOTES or more volumes) and every holder fits
+    b (at most TAKEN): two points that distances alone cannot tell apart, the network's nearest
+    labels for neither (opencap subjectA's wrist in a squat: its ulnar styloid held the radial
+    one's label, its radial styloid none). Returns the labels given."""
     tetrahedra, handedness = handed
-    pairs = _handed_pairs(tetrahedra)
-    pairs += [(b, a) for a, b in pairs]
+    others: dict[int, list[int]] = {}  # per label of a tetrahedron, the labels it shares one with
+    for a, b in _handed_pairs(tetrahedra):
+        others.setdefault(a, []).append(b)
+        others.setdefault(b, []).append(a)
     span = state.spans
     given: set[int] = set()
     for g in np.flatnonzero((state.labels < 0) & (span[:, 1] - span[:, 0] + 1 >= MOVE_FRAMES)).tolist():
         frames = state.where(g)[0]
-        for a, b in pairs:
-            holders = np.unique(state.holder[frames, a])
-            holders = holders[holders >= 0]
-            if not len(holders) or any(not state.free(int(h), b) for h in holders):
-                continue
-            fit, n = state.misfit(g, a, reference, tuple(holders.tolist()))
+        for a in others:  # fitting g comes first: few labels do, and most have no room
+            fit, n = state.misfit(g, a, reference)
             if n < 2 or fit > GOOD:
                 continue
-            for h in holders.tolist():
-                state.move(h, b)
-            state.move(g, a)
-            if _handed_over(state, tetrahedra, handedness, a, b, frames) and all(
-                    (m := state.misfit(h, b, reference))[1] >= 2 and m[0] <= TAKEN for h in holders.tolist()):
-                given |= {a, b}
+            holders = np.unique(state.holder[frames, a])
+            holders = holders[holders >= 0].tolist()
+            for b in others[a]:
+                if holders and all(state.free(h, b) for h in holders) and _take_rivals(state, g, a, b, holders,
+                                                                                  handed, reference):
+                    given |= {a, b}
+                    break
+            if state.labels[g] >= 0:
                 break
-            state.move(g, -1)
-            for h in holders.tolist():
-                state.move(h, a)
     return given
+
+
+def _take_rivals(state: Labelled, g: int, a: int, b: int, holders: list[int], handed: tuple[np.ndarray, np.ndarray],
+                 reference: Reference) -> bool:
+    """Give fragment g label a and its `holders` b where the tetrahedra holding both keep their
+    handedness over g's frames and every holder fits b (at most TAKEN); else leave all as they were."""
+    for h in holders:
+        state.move(h, b)
+    state.move(g, a)
+    if _handed_over(state, *handed, a, b, state.where(g)[0]) and all(
+            (fit := state.misfit(h, b, reference))[1] >= 2 and fit[0] <= TAKEN for h in holders):
+        return True
+    state.move(g, -1)
+    for h in holders:
+        state.move(h, a)
+    return False
 
 
 def _handed_over(state: Labelled, tetrahedra: np.ndarray, handedness: np.ndarray, a: int, b: int,
