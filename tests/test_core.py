@@ -663,20 +663,26 @@ def test_an_unlabelled_fragment_takes_the_one_free_label_it_fits_about_as_well_a
     assert state.labels.tolist() == list(range(n)) + [m]
 
 
-def test_a_label_the_calibration_gives_is_swapped_back_where_it_mirrors_a_tetrahedron(data):
-    """opencap subjectA's squatsAsym1 after the first stages, as a model of subjects B and C left
-    it: until frame 200 the ulnar styloid's point holds L_wrist_radius, and the radial styloid's
-    point (freed of the forearm's label) none. The calibrated check gives the radius point the
-    free L_wrist_ulna, whose distances it keeps as well (the two styloids lie 1-9 mm apart in
-    them); that mirrors the forearm's tetrahedron, so the stage swaps the two back."""
+@pytest.fixture(scope="module")
+def squat(data) -> tuple[np.ndarray, list[str], geometry.Geometry]:
+    """opencap subjectA's squatsAsym1 (its points in the order of its markers, those that every
+    trial holds but the hip joint centres) and the rigid geometry of subjects B and C."""
     from autolabel.evaluation import read_dataset
 
     groups = read_dataset(data / "opencap-lab-activities", ["*.trc"])
     test = next(t for t in groups["subjectA"] if t.name.endswith("squatsAsym1.trc"))
     others = [t for s, group in groups.items() if s != "subjectA" for t in group]
     markers = [m for m in test.labels if "HJC" not in m and all(m in t.labels for t in others + [test])]
-    learned = geometry.learn([t.positions(markers) for t in others])
-    points = np.ascontiguousarray(test.marker_points(markers))
+    return np.ascontiguousarray(test.marker_points(markers)), markers, geometry.learn([t.positions(markers) for t in others])
+
+
+def test_a_label_the_calibration_gives_is_swapped_back_where_it_mirrors_a_tetrahedron(squat):
+    """opencap subjectA's squatsAsym1 after the first stages, as a model of subjects B and C left
+    it: until frame 200 the ulnar styloid's point holds L_wrist_radius, and the radial styloid's
+    point (freed of the forearm's label) none. The calibrated check gives the radius point the
+    free L_wrist_ulna, whose distances it keeps as well (the two styloids lie 1-9 mm apart in
+    them); that mirrors the forearm's tetrahedron, so the stage swaps the two back."""
+    points, markers, learned = squat
     n = len(markers)
     radius, ulna = markers.index("L_wrist_radius"), markers.index("L_wrist_ulna")
     ids = np.broadcast_to(np.arange(n), points.shape[:2]).copy()
@@ -692,21 +698,14 @@ def test_a_label_the_calibration_gives_is_swapped_back_where_it_mirrors_a_tetrah
     assert state.labels.tolist() == list(range(n)) + [radius, ulna]
 
 
-def test_a_point_that_no_free_label_fits_takes_its_rivals_label_where_the_rival_takes_the_one_free_that_keeps_a_hand(data):
+def test_a_point_that_no_free_label_fits_takes_its_rivals_label_where_the_rival_takes_the_one_free_that_keeps_a_hand(squat):
     """opencap subjectA's squatsAsym1 as a model of subjects B and C left it: from frame 1010 the
     radial styloid's point holds no label, the network finding it nearest to the trunk's; from
     1060 the ulnar styloid's point holds L_wrist_radius, and L_wrist_ulna is held by the ulnar
     point's earlier fragment until then, so it is free over neither the radial point's frames nor
     any label the network proposes. The radial point fits L_wrist_radius; given it, with
     L_wrist_ulna to its holder, the forearm's tetrahedron keeps its handedness: both are right."""
-    from autolabel.evaluation import read_dataset
-
-    groups = read_dataset(data / "opencap-lab-activities", ["*.trc"])
-    test = next(t for t in groups["subjectA"] if t.name.endswith("squatsAsym1.trc"))
-    others = [t for s, group in groups.items() if s != "subjectA" for t in group]
-    markers = [m for m in test.labels if "HJC" not in m and all(m in t.labels for t in others + [test])]
-    learned = geometry.learn([t.positions(markers) for t in others])
-    points = np.ascontiguousarray(test.marker_points(markers))
+    points, markers, learned = squat
     n = len(markers)
     radius, ulna, shoulder = (markers.index(m) for m in ("L_wrist_radius", "L_wrist_ulna", "L_Shoulder"))
     ids = np.broadcast_to(np.arange(n), points.shape[:2]).copy()
