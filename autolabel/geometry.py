@@ -456,8 +456,8 @@ def decide(fragments: Fragments, labelling: Labelling, costs: np.ndarray, geomet
     left out (`_contest`); then the pairs are calibrated to this subject, and a fragment whose
     label breaks them takes the one free label that fits, or none (an unlabelled one, a held label
     whose holders take another of its tetrahedron's where that keeps the handedness), and what
-    that mirrors or reverses is swapped back (at the end, a fragment shorter than MOVE_FRAMES breaks them where
-    it does not fit them). Only labels the network
+    that mirrors or reverses is swapped back (at the end, a fragment shorter than MOVE_FRAMES
+    breaks them where it does not fit them). Only labels the network
     finds plausible (among the `CANDIDATES` nearest, cost within `reject`) are considered. Where
     the geometry judges a labelled fragment on two partners or more, its fit is the fragment's
     confidence; elsewhere, the network's margin over the labels it could take instead (`_margin`);
@@ -981,12 +981,12 @@ def _handed_rivals(state: Labelled, handed: tuple[np.ndarray, np.ndarray], refer
                 continue
             holders = np.unique(state.holder[frames, a])
             holders = holders[holders >= 0].tolist()
-            for b in others[a]:
-                if holders and all(state.free(h, b) for h in holders) and _take_rivals(state, g, a, b, holders,
-                                                                                  handed, reference):
-                    given |= {a, b}
-                    break
-            if state.labels[g] >= 0:
+            if not holders:
+                continue
+            b = next((b for b in others[a] if all(state.free(h, b) for h in holders)
+                      and _take_rivals(state, g, a, b, holders, handed, reference)), None)
+            if b is not None:
+                given |= {a, b}
                 break
     return given
 
